@@ -1,0 +1,69 @@
+"""Curation configuration: declarative TOML (data only) over typed defaults."""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+
+PIPELINES = Path(__file__).resolve().parent.parent / "pipelines"
+
+#: Defaults are the paper's recipe; pipelines/artuv200k.toml states them explicitly.
+DEFAULTS: dict = {
+    "run": {"shard_size": 16},
+    "ingest": {
+        "max_faces": 2_000_000,
+        "max_file_bytes": 512 * 1024 * 1024,
+        "weld_tolerance": 0.0,
+    },
+    "split": {"weld_tolerance": 0.0, "uv_tolerance": 1e-6},
+    "filter": {
+        "min_vertices": 5,
+        "max_vertices": 500,
+        "overlap_rel_area": 1e-6,
+        "drop_cross_island_overlap": False,
+    },
+    "unwrap": {"backend": "blender", "iterations": 10, "timeout_s": 120.0},
+    "score": {
+        "resolution": 256,
+        "style": "silhouette",
+        "allow_reflection": True,
+        "margin_px": 4,
+    },
+    "select": {"ssim_min": 0.5, "ssim_max": 0.8, "hook": ""},
+}
+
+
+def _merge(base: dict, over: dict, path: str = "") -> dict:
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        where = f"{path}{key}"
+        if key not in base:
+            raise ValueError(f"unknown config key {where!r}")
+        if isinstance(base[key], dict):
+            if not isinstance(value, dict):
+                raise ValueError(f"config {where!r} must be a table")
+            out[key] = _merge(base[key], value, where + ".")
+        else:
+            if isinstance(base[key], bool) != isinstance(value, bool):
+                raise ValueError(f"config {where!r} must be {type(base[key]).__name__}")
+            out[key] = type(base[key])(value) if not isinstance(base[key], bool) else value
+    return out
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> dict:
+    """Defaults, then the TOML file (if any), then ``overrides``; unknown keys are errors."""
+    cfg = DEFAULTS
+    if path is not None:
+        with open(path, "rb") as fh:
+            cfg = _merge(cfg, tomllib.load(fh))
+    if overrides:
+        cfg = _merge(cfg, overrides)
+    return copy.deepcopy(cfg)
+
+
+def fingerprint(*parts) -> str:
+    """Stable short hash of JSON-serialisable parts."""
+    blob = json.dumps(parts, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]

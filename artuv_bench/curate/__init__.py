@@ -1,0 +1,1 @@
+"""The curation stages (ingest, split, filter, unwrap, score, select) and their runner."""

@@ -1,0 +1,113 @@
+"""Stage 3: keep islands that are usable disks; every dropped island keeps its reason.
+
+Checks, first failing one named: ``degenerate`` (NaN/Inf, zero 3D or UV area),
+``fragment`` (fewer than ``min_vertices``), ``too_large`` (``max_vertices`` or
+more), ``non_manifold`` (an edge in three or more faces), ``not_disk`` (no
+boundary, several boundary loops, or a handle), ``uv_overlap`` (folded triangles
+or two triangles overlapping with positive area), and, only when
+``drop_cross_island_overlap`` is set, ``overlaps_other_island``.  Overlap with
+other islands is always measured (within the same primitive, i.e. the same
+material: islands of different materials sample different textures).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+from ..geometry import folded_faces
+from ..overlap import overlapping_pairs
+from .base import STATUS_FIELDS, Stage, StageResult, status
+from .split import island_arrays
+
+UV_AREA_EPS = 1e-12   # UV units (a 1e-6 x 1e-6 square): collapsed islands
+REL_3D_AREA_EPS = 1e-12
+
+
+def degenerate_reason(V, F, UV) -> str:
+    if not (np.isfinite(V).all() and np.isfinite(UV).all()):
+        return "non-finite position or UV"
+    e = V[F[:, [1, 2, 0]]] - V[F]
+    scale = float(np.linalg.norm(e, axis=2).sum()) ** 2
+    a3 = 0.5 * np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1).sum()
+    if a3 <= REL_3D_AREA_EPS * max(scale, 1e-300):
+        return "zero 3D area"
+    d = UV[F[:, [1, 2]]] - UV[F[:, [0, 0]]]
+    auv = 0.5 * np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]).sum()
+    if auv <= UV_AREA_EPS:
+        return "zero UV area"
+    return ""
+
+
+class Filter(Stage):
+    name = "filter"
+    version = "1"
+    inputs = ("split",)
+    schema = pa.schema([
+        ("island_id", pa.string()), ("object_id", pa.string()), ("primitive", pa.int32()),
+        ("island", pa.int32()), ("n_vertices", pa.int32()),
+        ("n_folded", pa.int32()), ("overlap_pairs", pa.int32()), ("overlap_area", pa.float64()),
+        ("cross_overlap_islands", pa.int32()), ("cross_overlap_area", pa.float64()),
+        *STATUS_FIELDS,
+    ])
+
+    def process(self, inputs, cfg):
+        c = cfg["filter"]
+        df = inputs["split"]
+        df = df[(df["status"] == "ok") & (df["island"] >= 0)] if len(df) else df
+        rows = []
+        for (_oid, _prim), group in df.groupby(["object_id", "primitive"], sort=True):
+            rows.extend(self._primitive(group.to_dict("records"), c))
+        return StageResult(rows)
+
+    def _primitive(self, islands: list[dict], c: dict) -> list[dict]:
+        arrays = [island_arrays(r) for r in islands]
+        degenerate = [degenerate_reason(*a) for a in arrays]
+        cross = self._cross_overlap(arrays, degenerate, c["overlap_rel_area"])
+        out = []
+        for r, (V, F, UV), deg, (n_other, a_other) in zip(islands, arrays, degenerate, cross):
+            row = {k: r[k] for k in ("island_id", "object_id", "primitive", "island", "n_vertices")}
+            row.update(n_folded=-1, overlap_pairs=-1, overlap_area=-1.0,
+                       cross_overlap_islands=n_other, cross_overlap_area=a_other)
+            reason, detail = "", ""
+            n = len(V)
+            if deg:
+                reason, detail = "degenerate", deg
+            elif n < c["min_vertices"]:
+                reason, detail = "fragment", f"{n} vertices < {c['min_vertices']}"
+            elif n >= c["max_vertices"]:
+                reason, detail = "too_large", f"{n} vertices >= {c['max_vertices']}"
+            elif r["nonmanifold_edges"] > 0:
+                reason, detail = "non_manifold", f"{r['nonmanifold_edges']} edges in 3+ faces"
+            elif r["boundary_loops"] != 1 or r["euler"] != 1:
+                reason = "not_disk"
+                detail = f"{r['boundary_loops']} boundary loops, Euler characteristic {r['euler']}"
+            if not reason:
+                folded = int(folded_faces(UV, F).sum())
+                i, _j, area = overlapping_pairs(UV, F, c["overlap_rel_area"])
+                row.update(n_folded=folded, overlap_pairs=len(i), overlap_area=float(area.sum()))
+                if folded or len(i):
+                    reason, detail = "uv_overlap", f"{folded} folded faces, {len(i)} overlapping triangle pairs"
+                elif c["drop_cross_island_overlap"] and n_other:
+                    reason, detail = "overlaps_other_island", f"overlaps {n_other} other islands"
+            row.update(status(reason, detail))
+            out.append(row)
+        return out
+
+    @staticmethod
+    def _cross_overlap(arrays, degenerate, rel_tol) -> list[tuple[int, float]]:
+        """Per island: how many other islands of the primitive it overlaps, and the area."""
+        live = [k for k, d in enumerate(degenerate) if not d]
+        result = [(0, 0.0)] * len(arrays)
+        if len(live) < 2:
+            return result
+        offsets = np.cumsum([0] + [len(arrays[k][0]) for k in live])
+        UV = np.concatenate([arrays[k][2] for k in live])
+        F = np.concatenate([arrays[k][1] + offsets[n] for n, k in enumerate(live)])
+        group = np.concatenate([np.full(len(arrays[k][1]), k) for k in live])
+        i, j, area = overlapping_pairs(UV, F, rel_tol, group=group)
+        gi, gj = group[i], group[j]
+        for k in live:
+            mask = (gi == k) | (gj == k)
+            others = np.unique(np.where(gi[mask] == k, gj[mask], gi[mask]))
+            result[k] = (len(others), float(area[mask].sum()))
+        return result

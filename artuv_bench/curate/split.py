@@ -1,0 +1,80 @@
+"""Stage 2: UV islands, each row carrying its own compact mesh."""
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+from ..geometry import triangle_areas_3d, signed_areas_2d
+from ..islands import split_islands, topology
+from ..loaders import load_object
+from ..mesh import MeshError
+from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
+
+ISLAND_KEY_FIELDS = [
+    ("island_id", pa.string()), ("object_id", pa.string()),
+    ("primitive", pa.int32()), ("primitive_name", pa.string()), ("island", pa.int32()),
+]
+GEOMETRY_FIELDS = [
+    ("vertices", pa.list_(pa.float64())),  # (n, 3) flattened row-major
+    ("faces", pa.list_(pa.int32())),       # (m, 3) flattened
+    ("uv", pa.list_(pa.float64())),        # (n, 2) flattened: the artist UV of each island vertex
+]
+
+
+def island_arrays(row: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(V (n,3), F (m,3), UV (n,2))`` of a split row."""
+    return (np.asarray(row["vertices"], dtype=np.float64).reshape(-1, 3),
+            np.asarray(row["faces"], dtype=np.int64).reshape(-1, 3),
+            np.asarray(row["uv"], dtype=np.float64).reshape(-1, 2))
+
+
+def island_id(object_id: str, primitive: int, island: int) -> str:
+    return f"{object_id}#p{primitive}i{island}" if island >= 0 else f"{object_id}#p{primitive}"
+
+
+class Split(Stage):
+    name = "split"
+    version = "1"
+    inputs = ("ingest",)
+    schema = pa.schema([
+        *ISLAND_KEY_FIELDS,
+        ("n_vertices", pa.int32()), ("n_faces", pa.int32()),
+        ("area_3d", pa.float64()), ("area_uv", pa.float64()), ("signed_area_uv", pa.float64()),
+        ("boundary_loops", pa.int32()), ("euler", pa.int32()), ("nonmanifold_edges", pa.int32()),
+        *GEOMETRY_FIELDS, *STATUS_FIELDS,
+    ])
+
+    def process(self, inputs, cfg):
+        ci, cs = cfg["ingest"], cfg["split"]
+        rows = []
+        empty = dict(n_vertices=0, n_faces=0, area_3d=0.0, area_uv=0.0, signed_area_uv=0.0, boundary_loops=0,
+                     euler=0, nonmanifold_edges=0, vertices=[], faces=[], uv=[])
+        for obj in ok_rows(inputs["ingest"]).to_dict("records"):
+            oid = obj["object_id"]
+            try:
+                prims = load_object(obj["path"], obj["format"], max_faces=ci["max_faces"],
+                                    max_file_bytes=ci["max_file_bytes"], weld_tolerance=ci["weld_tolerance"])
+            except MeshError as exc:  # the file changed or vanished since ingest
+                rows.append({"island_id": island_id(oid, -1, -1), "object_id": oid, "primitive": -1,
+                             "primitive_name": "", "island": -1, **empty, **status(exc.reason, exc.detail, False)})
+                continue
+            for p, prim in enumerate(prims):
+                if not prim.has_uv:
+                    rows.append({"island_id": island_id(oid, p, -1), "object_id": oid, "primitive": p,
+                                 "primitive_name": prim.name, "island": -1, **empty,
+                                 **status("primitive_without_uv", "this primitive has no texture coordinates")})
+                    continue
+                for k, isl in enumerate(split_islands(prim, cs["weld_tolerance"], cs["uv_tolerance"])):
+                    topo = topology(isl.F, len(isl.V))
+                    su = signed_areas_2d(isl.UV, isl.F)
+                    rows.append({
+                        "island_id": island_id(oid, p, k), "object_id": oid, "primitive": p,
+                        "primitive_name": prim.name, "island": k,
+                        "n_vertices": len(isl.V), "n_faces": len(isl.F),
+                        "area_3d": float(triangle_areas_3d(isl.V, isl.F).sum()),
+                        "area_uv": float(np.abs(su).sum()), "signed_area_uv": float(su.sum()),
+                        "boundary_loops": topo["boundary_loops"], "euler": topo["euler"],
+                        "nonmanifold_edges": topo["nonmanifold_edges"],
+                        "vertices": isl.V.reshape(-1), "faces": isl.F.reshape(-1), "uv": isl.UV.reshape(-1),
+                        **status()})
+        return StageResult(rows)

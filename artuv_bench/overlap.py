@@ -1,0 +1,50 @@
+"""UV overlap: triangle pairs whose images share positive area (shapely's exact 2D clipping).
+
+Touching triangles (a shared edge or vertex) intersect in zero area and never
+count; ``rel_tol`` sets the share of the smaller triangle's area above which an
+intersection is an overlap, so float noise along shared edges is ignored.
+"""
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from .geometry import signed_areas_2d
+
+
+def triangle_polygons(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``(m,)`` shapely polygons of the UV triangles."""
+    return shapely.polygons(UV[F])
+
+
+def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
+                      group: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs ``(i, j)``, ``i < j``, of UV triangles overlapping with positive area, and the areas.
+
+    With ``group : (m,) int`` only pairs from different groups are returned
+    (overlap between islands); without it, every pair (overlap inside a chart).
+    Degenerate triangles (zero UV area) take part in no pair.
+    """
+    area = np.abs(signed_areas_2d(UV, F))
+    live = np.flatnonzero(area > 0)
+    empty = np.zeros(0, dtype=np.int64)
+    if len(live) < 2:
+        return empty, empty, np.zeros(0)
+    polys = triangle_polygons(UV, F[live])
+    tree = shapely.STRtree(polys)
+    a, b = tree.query(polys, predicate="intersects")
+    keep = a < b
+    if group is not None:
+        keep &= group[live[a]] != group[live[b]]
+    a, b = a[keep], b[keep]
+    if len(a) == 0:
+        return empty, empty, np.zeros(0)
+    inter = shapely.area(shapely.intersection(polys[a], polys[b]))
+    i, j = live[a], live[b]
+    hit = inter > rel_tol * np.minimum(area[i], area[j])
+    return i[hit], j[hit], inter[hit]
+
+
+def overlap_area(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6) -> float:
+    """Total pairwise overlap area inside one chart (0 for an injective layout)."""
+    return float(overlapping_pairs(UV, F, rel_tol)[2].sum())

@@ -1,0 +1,84 @@
+"""Blender's Minimum Stretch (SLIM) through ``bpy``, one chart at a time.
+
+``bpy`` is imported on first use, once per process, and the scene is reset to
+factory settings with no objects.  Each chart becomes a fresh mesh (built with
+``foreach_set``), its boundary marked as seam, unwrapped in edit mode, read back
+per loop and deleted.  Blender reports a failed unwrap only as a console warning
+and still returns ``{'FINISHED'}``: :func:`..check_uv` catches what it leaves.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import UnwrapError
+
+_READY = False
+
+
+def _bpy():
+    global _READY
+    import bpy  # noqa: heavy, imported only here
+
+    if not _READY:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        _READY = True
+    return bpy
+
+
+def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart"):
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(len(V))
+    me.vertices.foreach_set("co", np.ascontiguousarray(V, dtype=np.float32).ravel())
+    me.loops.add(F.size)
+    me.loops.foreach_set("vertex_index", np.ascontiguousarray(F, dtype=np.int32).ravel())
+    me.polygons.add(len(F))
+    me.polygons.foreach_set("loop_start", np.arange(0, F.size, 3, dtype=np.int32))
+    me.polygons.foreach_set("loop_total", np.full(len(F), 3, dtype=np.int32))
+    me.update(calc_edges=True)
+    return me
+
+
+def _mark_boundary_seams(me) -> None:
+    n = len(me.edges)
+    ev = np.zeros(2 * n, dtype=np.int32)
+    me.edges.foreach_get("vertices", ev)
+    lp = np.zeros(len(me.loops), dtype=np.int32)
+    me.loops.foreach_get("edge_index", lp)
+    use = np.bincount(lp, minlength=n) == 1
+    me.edges.foreach_set("use_seam", use)
+
+
+def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
+    bpy = _bpy()
+    me = build_mesh(bpy, V, F)
+    ob = bpy.data.objects.new("chart", me)
+    try:
+        if len(me.vertices) != len(V) or len(me.polygons) != len(F):
+            raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
+        _mark_boundary_seams(me)
+        me.uv_layers.new(name="UVMap")
+        bpy.context.scene.collection.objects.link(ob)
+        bpy.context.view_layer.objects.active = ob
+        ob.select_set(True)
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        t0 = time.perf_counter()
+        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
+                          fill_holes=False, correct_aspect=False)
+        secs = time.perf_counter() - t0
+        bpy.ops.object.mode_set(mode="OBJECT")
+        loop_uv = np.zeros(2 * len(me.loops), dtype=np.float32)
+        me.uv_layers.active.data.foreach_get("uv", loop_uv)
+    finally:
+        if bpy.context.object is not None and bpy.context.object.mode != "OBJECT":
+            bpy.ops.object.mode_set(mode="OBJECT")
+        bpy.data.objects.remove(ob)
+        bpy.data.meshes.remove(me)
+    loop_uv = loop_uv.reshape(-1, 2).astype(np.float64)
+    uv = np.zeros((len(V), 2))
+    uv[F.ravel()] = loop_uv
+    if not np.allclose(uv[F.ravel()], loop_uv, atol=1e-6):
+        raise UnwrapError("blender_split_vertex", "a chart vertex received two UVs (the chart is not a disk)")
+    return uv, secs
