@@ -1,8 +1,10 @@
 """Parquet parts with declared schemas, atomic writes and completion markers.
 
 A stage folder holds ``part-NNNNN.parquet`` (rows), optionally
-``timing-NNNNN.parquet`` (wall times, kept apart so tables stay deterministic)
-and ``part-NNNNN.done.json`` (the marker: fingerprint, row count, stats).  A part
+``_timings/part-NNNNN.parquet`` (wall times, kept apart so tables stay
+deterministic), ``_markers/part-NNNNN.json`` (the marker: fingerprint, row count,
+stats) and ``_stats.json``.  Names starting with ``_`` are ignored by pyarrow and
+pandas, so ``pandas.read_parquet("<out>/<stage>")`` reads just the rows.  A part
 counts as complete only when its marker exists and names the same fingerprint;
 the marker is written last, after the Parquet file has been renamed into place.
 """

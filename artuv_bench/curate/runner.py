@@ -36,7 +36,7 @@ CONFIG_OF = {"ingest": ("ingest",), "split": ("ingest", "split"), "filter": ("fi
 
 
 def _marker(out: Path, stage: str, shard: int) -> dict | None:
-    m = read_json(out / stage / f"{part_name(shard)}.done.json")
+    m = read_json(out / stage / "_markers" / f"{part_name(shard)}.json")
     if m and not (out / stage / f"{part_name(shard)}.parquet").is_file():
         return None
     return m
@@ -62,13 +62,13 @@ def run_shard(out: str, stage_name: str, shard: int, cfg: dict, fp: str) -> dict
     write_table(folder / f"{part_name(shard)}.parquet", rows_to_table(res.rows, stage.schema), stage.schema)
     timing = {}
     if res.timings:
-        write_table(folder / f"timing-{shard:05d}.parquet", rows_to_table(res.timings, TIMING_SCHEMA), TIMING_SCHEMA)
+        write_table(folder / "_timings" / f"{part_name(shard)}.parquet", rows_to_table(res.timings, TIMING_SCHEMA), TIMING_SCHEMA)
         timing = {"row_seconds": sum(t["seconds"] for t in res.timings),
                   "call_seconds": sum(t["call_seconds"] or 0.0 for t in res.timings)}
     for name, (schema, rows) in res.extra.items():
         write_table(out / name / f"{part_name(shard)}.parquet", rows_to_table(rows, schema), schema)
     stats = {**shard_stats(stage, res.rows), "seconds": seconds, **timing, "pid": os.getpid()}
-    write_json(folder / f"{part_name(shard)}.done.json", {"fingerprint": fp, "shard": shard, "stats": stats})
+    write_json(folder / "_markers" / f"{part_name(shard)}.json", {"fingerprint": fp, "shard": shard, "stats": stats})
     return stats
 
 
@@ -104,22 +104,23 @@ def _write_sources(out: Path, records: list[SourceRecord], shard_size: int) -> i
         folder = out / "sources"
         write_table(folder / f"{part_name(i)}.parquet", rows_to_table([r.as_row() for r in recs], SOURCE_SCHEMA),
                     SOURCE_SCHEMA)
-        write_json(folder / f"{part_name(i)}.done.json",
+        write_json(folder / "_markers" / f"{part_name(i)}.json",
                    {"fingerprint": fp, "shard": i, "stats": {"rows": len(recs)}})
     return len(shards)
 
 
 def _drop_stale(folder: Path, n_shards: int) -> None:
     """Remove parts beyond the current plan and temp files left by a crash."""
-    if not folder.is_dir():
-        return
-    for p in folder.iterdir():
-        if p.name.endswith(".tmp"):
-            p.unlink(missing_ok=True)
+    for sub in (folder, folder / "_markers", folder / "_timings"):
+        if not sub.is_dir():
             continue
-        stem = p.name.split(".")[0]
-        if stem.startswith(("part-", "timing-")) and int(stem.split("-")[1]) >= n_shards:
-            p.unlink(missing_ok=True)
+        for p in sub.iterdir():
+            if p.name.endswith(".tmp"):
+                p.unlink(missing_ok=True)
+                continue
+            stem = p.name.split(".")[0]
+            if stem.startswith("part-") and int(stem.split("-")[1]) >= n_shards:
+                p.unlink(missing_ok=True)
 
 
 def _parallel(jobs: int):
@@ -130,7 +131,7 @@ def _parallel(jobs: int):
 def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, force: bool = False,
            kind: str = "auto", manifest: str | Path | None = None, root: str | Path | None = None,
            progress: bool = True, log=print) -> dict:
-    """Run every stage; returns ``{stage: merged stats}`` and writes ``<stage>/stats.json``."""
+    """Run every stage; returns ``{stage: merged stats}`` and writes ``<stage>/_stats.json``."""
     from joblib import delayed
     from tqdm import tqdm
 
@@ -165,7 +166,7 @@ def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, for
         merged = merge_stats(parts)
         merged["wall_seconds_this_run"] = time.perf_counter() - t0
         merged["shards"], merged["shards_run"] = n_shards, len(todo)
-        write_json(out / stage.name / "stats.json", merged)
+        write_json(out / stage.name / "_stats.json", merged)
         summary[stage.name] = merged
     write_json(out / "run.json", {"artuv_bench": __version__, "source": str(source), "kind": kind,
                                   "objects": len(records), "shards": n_shards, "jobs": jobs, "config": cfg})
