@@ -79,12 +79,18 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     if not path.is_file():
         raise MeshError("missing_file", str(path))
     size = os.path.getsize(path)
+    if size == 0:
+        raise MeshError("empty_file", "0 bytes")
     if size > max_file_bytes:
         raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
     try:
         scene = trimesh.load(str(path), file_type=fmt, force="scene", process=False)
     except MeshError:
         raise
+    except IndexError as exc:  # trimesh indexes vertex arrays with the file's face indices
+        raise MeshError("index_out_of_range", f"{exc}"[:400]) from None
+    except FileNotFoundError as exc:  # an external buffer or image referenced by the file
+        raise MeshError("missing_dependency", f"{exc}"[:400]) from None
     except Exception as exc:  # trimesh raises many types for malformed files
         raise MeshError("load_error", f"{type(exc).__name__}: {exc}"[:400]) from None
 

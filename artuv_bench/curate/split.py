@@ -5,7 +5,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..geometry import triangle_areas_3d, signed_areas_2d
-from ..islands import split_islands, topology
+from ..islands import Island, split_islands, topology
 from ..loaders import load_object
 from ..mesh import MeshError
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
@@ -30,6 +30,22 @@ def island_arrays(row: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def island_id(object_id: str, primitive: int, island: int) -> str:
     return f"{object_id}#p{primitive}i{island}" if island >= 0 else f"{object_id}#p{primitive}"
+
+
+def island_row(object_id: str, primitive: int, primitive_name: str, k: int, isl: Island) -> dict:
+    """The split table's row for one island (counts, areas, topology, compact mesh)."""
+    topo = topology(isl.F, len(isl.V))
+    su = signed_areas_2d(isl.UV, isl.F)
+    return {
+        "island_id": island_id(object_id, primitive, k), "object_id": object_id, "primitive": primitive,
+        "primitive_name": primitive_name, "island": k,
+        "n_vertices": len(isl.V), "n_faces": len(isl.F),
+        "area_3d": float(triangle_areas_3d(isl.V, isl.F).sum()),
+        "area_uv": float(np.abs(su).sum()), "signed_area_uv": float(su.sum()),
+        "boundary_loops": topo["boundary_loops"], "euler": topo["euler"],
+        "nonmanifold_edges": topo["nonmanifold_edges"],
+        "vertices": isl.V.reshape(-1), "faces": isl.F.reshape(-1), "uv": isl.UV.reshape(-1),
+        **status()}
 
 
 class Split(Stage):
@@ -65,16 +81,5 @@ class Split(Stage):
                                  **status("primitive_without_uv", "this primitive has no texture coordinates")})
                     continue
                 for k, isl in enumerate(split_islands(prim, cs["weld_tolerance"], cs["uv_tolerance"])):
-                    topo = topology(isl.F, len(isl.V))
-                    su = signed_areas_2d(isl.UV, isl.F)
-                    rows.append({
-                        "island_id": island_id(oid, p, k), "object_id": oid, "primitive": p,
-                        "primitive_name": prim.name, "island": k,
-                        "n_vertices": len(isl.V), "n_faces": len(isl.F),
-                        "area_3d": float(triangle_areas_3d(isl.V, isl.F).sum()),
-                        "area_uv": float(np.abs(su).sum()), "signed_area_uv": float(su.sum()),
-                        "boundary_loops": topo["boundary_loops"], "euler": topo["euler"],
-                        "nonmanifold_edges": topo["nonmanifold_edges"],
-                        "vertices": isl.V.reshape(-1), "faces": isl.F.reshape(-1), "uv": isl.UV.reshape(-1),
-                        **status()})
+                    rows.append(island_row(oid, p, prim.name, k, isl))
         return StageResult(rows)

@@ -17,8 +17,26 @@ from . import UnwrapError
 _READY = False
 
 
+def _clean_inherited_path() -> None:
+    """Drop Blender's script folders from ``sys.path`` before the first ``import bpy``.
+
+    A parent process that imported ``bpy`` has them on its path, and loky hands
+    that path to its workers; there ``scripts/modules/bpy`` would shadow the real
+    module and fail with "No module named '_bpy'".
+    """
+    import sys
+
+    if "bpy" not in sys.modules:
+        def blenders(p: str) -> bool:
+            p = p.replace("\\", "/")
+            return "/scripts/" in p and ("/bpy/" in p or "blender" in p.lower())
+
+        sys.path[:] = [p for p in sys.path if not blenders(p)]
+
+
 def _bpy():
     global _READY
+    _clean_inherited_path()
     import bpy  # noqa: heavy, imported only here
 
     if not _READY:

@@ -1,0 +1,86 @@
+import numpy as np
+
+from artuv_bench.islands import face_island_labels, split_islands, topology
+from artuv_bench.loaders import weld
+from artuv_bench.mesh import Mesh
+from artuv_bench.shapes import bent_strip, cube_six_islands, cylinder_three_islands, grid, mirrored_pair
+
+
+def test_cube_has_six_islands_of_four_vertices():
+    islands = split_islands(cube_six_islands())
+    assert len(islands) == 6
+    assert [len(i.V) for i in islands] == [4] * 6
+    assert [len(i.F) for i in islands] == [2] * 6
+    for isl in islands:
+        assert np.isclose(isl.area_3d, 1.0) and np.isclose(isl.signed_area_uv, 1.0)
+        assert topology(isl.F, len(isl.V)) == {"boundary_loops": 1, "euler": 1, "nonmanifold_edges": 0}
+
+
+def test_cylinder_has_side_and_two_caps():
+    n = 12
+    islands = split_islands(cylinder_three_islands(n))
+    assert len(islands) == 3
+    side, cap0, cap1 = islands
+    # the side is cut along one line: its seam column is doubled in UV
+    assert len(side.V) == 2 * (n + 1) and len(side.F) == 2 * n
+    assert len(cap0.V) == len(cap1.V) == n + 1
+    for isl in islands:
+        assert topology(isl.F, len(isl.V))["boundary_loops"] == 1
+    # the side's UV is the developed cylinder (2 pi x height); its 3D area is the prism's
+    assert np.isclose(side.signed_area_uv, 2 * np.pi * 2.0)
+    assert np.isclose(side.area_3d, n * 2 * np.sin(np.pi / n) * 2.0)
+
+
+def test_mirrored_island_is_separate_and_clockwise():
+    a, b = split_islands(mirrored_pair(4))
+    assert len(a.V) == len(b.V) == 25
+    assert a.signed_area_uv > 0 > b.signed_area_uv
+    assert np.isclose(a.signed_area_uv, -b.signed_area_uv)
+
+
+def test_one_sheet_with_continuous_uv_is_one_island():
+    isl = split_islands(bent_strip())
+    assert len(isl) == 1
+
+
+def test_edge_uv_must_agree_at_both_ends():
+    # two triangles sharing edge (1, 2); UVs agree at vertex 1 only -> two islands
+    pos = np.array([[0, 1, 2], [2, 1, 3]])
+    uv = np.array([[[0, 0], [1, 0], [0, 1]], [[0, 5], [1, 0], [1, 1]]], dtype=float)
+    assert face_island_labels(pos, uv).tolist() == [0, 1]
+    uv[1, 0] = [0, 1]
+    assert face_island_labels(pos, uv).tolist() == [0, 0]
+
+
+def test_uv_tolerance_merges_float_noise():
+    pos = np.array([[0, 1, 2], [2, 1, 3]])
+    uv = np.array([[[0, 0], [1, 0], [0, 1]], [[0, 1 + 1e-9], [1, 0], [1, 1]]], dtype=float)
+    assert face_island_labels(pos, uv, 0.0).tolist() == [0, 1]
+    assert face_island_labels(pos, uv, 1e-6).tolist() == [0, 0]
+
+
+def test_weld_treats_negative_zero_as_zero():
+    idx, unique = weld(np.array([[0.0, 1, 2], [-0.0, 1, 2], [1, 1, 1]]))
+    assert idx[0] == idx[1] != idx[2] and len(unique) == 2
+
+
+def test_islands_join_across_duplicated_positions():
+    # glTF-style: a seam-free grid whose vertices are duplicated per face still is one island
+    P, F = grid(3)
+    V = np.c_[P, np.zeros(len(P))]
+    Vd, UVd = V[F.reshape(-1)], P[F.reshape(-1)]
+    mesh = Mesh(Vd, np.arange(len(Vd)).reshape(-1, 3), UVd)
+    islands = split_islands(mesh)
+    assert len(islands) == 1 and len(islands[0].V) == 16
+
+
+def test_topology_of_annulus_and_closed_surface():
+    P, F = grid(4)
+    # remove the two central faces: a hole -> 2 boundary loops
+    keep = np.ones(len(F), bool)
+    centre = [i for i, f in enumerate(F) if np.allclose(P[f].mean(0), [0.5, 0.5], atol=0.2)]
+    keep[centre] = False
+    t = topology(F[keep], len(P))
+    assert t["boundary_loops"] == 2 and t["euler"] == 0
+    tet = np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]])
+    assert topology(tet, 4) == {"boundary_loops": 0, "euler": 2, "nonmanifold_edges": 0}
