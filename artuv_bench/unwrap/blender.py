@@ -2,8 +2,8 @@
 
 ``bpy`` is imported on first use, once per process, and the scene is reset to
 factory settings with no objects.  Each chart becomes a fresh mesh (built with
-``foreach_set``), its boundary marked as seam, unwrapped in edit mode, read back
-per loop and deleted.  Blender reports a failed unwrap only as a console warning
+``foreach_set``) on one reused object, is unwrapped in edit mode, read back per
+loop and deleted.  Blender reports a failed unwrap only as a console warning
 and still returns ``{'FINISHED'}``: :func:`..check_uv` catches what it leaves.
 """
 from __future__ import annotations
@@ -58,28 +58,32 @@ def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart"):
     return me
 
 
-def _mark_boundary_seams(me) -> None:
-    n = len(me.edges)
-    ev = np.zeros(2 * n, dtype=np.int32)
-    me.edges.foreach_get("vertices", ev)
-    lp = np.zeros(len(me.loops), dtype=np.int32)
-    me.loops.foreach_get("edge_index", lp)
-    use = np.bincount(lp, minlength=n) == 1
-    me.edges.foreach_set("use_seam", use)
+def _holder(bpy):
+    """One scene object, reused for every chart: only its mesh data changes."""
+    ob = bpy.data.objects.get("artuv_chart")
+    if ob is None:
+        ob = bpy.data.objects.new("artuv_chart", bpy.data.meshes.new("artuv_empty"))
+        bpy.context.scene.collection.objects.link(ob)
+    bpy.context.view_layer.objects.active = ob
+    ob.select_set(True)
+    return ob
 
 
 def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
+    """Unwrap one chart; returns ``(uv (n, 2), seconds inside bpy.ops.uv.unwrap)``.
+
+    The chart is a mesh of its own, so its boundary (the island boundary) is the
+    only cut Blender sees; no interior edge is a seam.
+    """
     bpy = _bpy()
     me = build_mesh(bpy, V, F)
-    ob = bpy.data.objects.new("chart", me)
+    ob = _holder(bpy)
+    old = ob.data
     try:
         if len(me.vertices) != len(V) or len(me.polygons) != len(F):
             raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
-        _mark_boundary_seams(me)
         me.uv_layers.new(name="UVMap")
-        bpy.context.scene.collection.objects.link(ob)
-        bpy.context.view_layer.objects.active = ob
-        ob.select_set(True)
+        ob.data = me
         bpy.ops.object.mode_set(mode="EDIT")
         bpy.ops.mesh.select_all(action="SELECT")
         t0 = time.perf_counter()
@@ -90,13 +94,13 @@ def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple
         loop_uv = np.zeros(2 * len(me.loops), dtype=np.float32)
         me.uv_layers.active.data.foreach_get("uv", loop_uv)
     finally:
-        if bpy.context.object is not None and bpy.context.object.mode != "OBJECT":
+        if ob.mode != "OBJECT":
             bpy.ops.object.mode_set(mode="OBJECT")
-        bpy.data.objects.remove(ob)
+        ob.data = old
         bpy.data.meshes.remove(me)
     loop_uv = loop_uv.reshape(-1, 2).astype(np.float64)
     uv = np.zeros((len(V), 2))
     uv[F.ravel()] = loop_uv
-    if not np.allclose(uv[F.ravel()], loop_uv, atol=1e-6):
+    if np.abs(uv[F.ravel()] - loop_uv).max(initial=0.0) > 1e-6:
         raise UnwrapError("blender_split_vertex", "a chart vertex received two UVs (the chart is not a disk)")
     return uv, secs
