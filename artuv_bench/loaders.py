@@ -98,19 +98,29 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     if total_faces > max_faces:
         raise MeshError("too_many_faces", f"{total_faces} faces > {max_faces}")
 
-    prims: list[Mesh] = []
-    for node in sorted(scene.graph.nodes_geometry):
+    # trimesh names the nodes of multi-primitive meshes with random suffixes: order and
+    # name primitives by geometry name and transform instead, so every load agrees
+    placed = []
+    for node in scene.graph.nodes_geometry:
         transform, geom_name = scene.graph[node]
+        placed.append((geom_name, np.asarray(transform, dtype=np.float64)))
+    placed.sort(key=lambda item: (item[0], item[1].tobytes()))
+    uses = {}
+    for geom_name, _ in placed:
+        uses[geom_name] = uses.get(geom_name, 0) + 1
+    seen: dict[str, int] = {}
+    prims: list[Mesh] = []
+    for geom_name, T in placed:
         geom = scene.geometry[geom_name]
+        k = seen[geom_name] = seen.get(geom_name, -1) + 1
+        name = geom_name if uses[geom_name] == 1 else f"{geom_name}@{k}"
         if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
             continue
         V = np.asarray(geom.vertices, dtype=np.float64)
         F = np.asarray(geom.faces, dtype=np.int64)
         uv = getattr(geom.visual, "uv", None)
         UV = np.asarray(uv, dtype=np.float64) if uv is not None and len(uv) == len(V) else None
-        name = f"{node}" if node == geom_name else f"{node}/{geom_name}"
         _validate(V, F, UV, name)
-        T = np.asarray(transform, dtype=np.float64)
         V = V @ T[:3, :3].T + T[:3, 3]
         if np.linalg.det(T[:3, :3]) < 0:  # mirrored node: keep faces front-facing
             F = F[:, ::-1].copy()

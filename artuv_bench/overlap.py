@@ -1,4 +1,7 @@
-"""UV overlap: triangle pairs whose images share positive area (shapely's exact 2D clipping).
+"""UV overlap: triangle pairs whose images share positive area.
+
+Candidates come from shapely's STRtree, a vectorised separating-axis test
+discards pairs that only touch, and shapely's exact clipping measures the rest.
 
 Touching triangles (a shared edge or vertex) intersect in zero area and never
 count; ``rel_tol`` sets the share of the smaller triangle's area above which an
@@ -15,6 +18,26 @@ from .geometry import signed_areas_2d
 def triangle_polygons(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m,)`` shapely polygons of the UV triangles."""
     return shapely.polygons(UV[F])
+
+
+def separated(A: np.ndarray, B: np.ndarray, rel_tol: float = 1e-9) -> np.ndarray:
+    """``(k,) bool``: triangle pairs ``A, B (k, 3, 2)`` whose interiors are disjoint.
+
+    Separating-axis test over the six edge normals; a gap of ``-rel_tol`` times
+    the pair's size still counts as separated, so triangles that only touch are.
+    """
+    size = np.maximum(np.ptp(A, axis=1).max(axis=1), np.ptp(B, axis=1).max(axis=1))
+    tol = rel_tol * size
+    sep = np.zeros(len(A), dtype=bool)
+    for T in (A, B):
+        for e in range(3):
+            d = T[:, (e + 1) % 3] - T[:, e]
+            n = np.column_stack([-d[:, 1], d[:, 0]])
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+            pa = np.einsum("kij,kj->ki", A, n)
+            pb = np.einsum("kij,kj->ki", B, n)
+            sep |= (pa.max(axis=1) <= pb.min(axis=1) + tol) | (pb.max(axis=1) <= pa.min(axis=1) + tol)
+    return sep
 
 
 def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
@@ -37,6 +60,9 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
     if group is not None:
         keep &= group[live[a]] != group[live[b]]
     a, b = a[keep], b[keep]
+    tri = UV[F[live]]
+    maybe = ~separated(tri[a], tri[b])  # most candidates only touch: skip the exact clipping for them
+    a, b = a[maybe], b[maybe]
     if len(a) == 0:
         return empty, empty, np.zeros(0)
     inter = shapely.area(shapely.intersection(polys[a], polys[b]))

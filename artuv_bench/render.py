@@ -18,36 +18,66 @@ def frame(*layouts: np.ndarray, resolution: int, margin_px: int = 0) -> tuple[np
     return origin, scale
 
 
-def rasterize(px: np.ndarray, resolution: int, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixels whose centres lie in each triangle (edges inclusive, ``eps`` in pixels).
+def _edges(px: np.ndarray):
+    """Counter-clockwise, non-degenerate triangles and their edges as unit-normal lines."""
+    px = np.asarray(px, dtype=np.float64)
+    e1, e2 = px[:, 1] - px[:, 0], px[:, 2] - px[:, 0]
+    cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    px = np.where((cross < 0)[:, None, None], px[:, [0, 2, 1]], px)  # one winding for all
+    live = np.flatnonzero(cross != 0)
+    px = px[live]
+    d = px[:, [1, 2, 0]] - px
+    length = np.maximum(np.hypot(d[..., 0], d[..., 1]), 1e-300)
+    A, B = -d[..., 1] / length, d[..., 0] / length  # A x + B y + C = signed distance in pixels
+    C = -(A * px[..., 0] + B * px[..., 1])
+    return live, px, A, B, C
 
-    ``px : (m, 3, 2)`` triangle corners in pixel units (x right, y down).
-    Returns ``(face (k,), row (k,), col (k,))``, faces in ascending order, so a
-    later face paints over an earlier one.  Vectorised over all pixels of all
-    triangles' bounding boxes; either winding is accepted.
+
+def spans(px: np.ndarray, resolution: int, eps: float = 1e-6):
+    """Row spans of the pixels whose centres lie in each triangle (edges inclusive, ``eps`` pixels).
+
+    ``px : (m, 3, 2)`` corners in pixel units (x right, y down), either winding.
+    Returns ``(face, row, col_start, col_end)`` (end inclusive, possibly empty
+    spans dropped), faces ascending.  Vectorised over (triangle, row) pairs.
     """
-    lo = np.clip(np.ceil(px.min(axis=1) - 0.5 - eps), 0, resolution - 1).astype(np.int64)
-    hi = np.clip(np.floor(px.max(axis=1) - 0.5 + eps), -1, resolution - 1).astype(np.int64)
-    w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
-    h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
-    n = w * h
-    face = np.repeat(np.arange(len(px)), n)
-    if len(face) == 0:
-        return face, face, face
-    k = np.arange(len(face)) - np.repeat(np.cumsum(n) - n, n)
-    col = lo[face, 0] + k % w[face]
-    row = lo[face, 1] + k // w[face]
-    p = np.column_stack([col + 0.5, row + 0.5])
-    a, b, c = px[face, 0], px[face, 1], px[face, 2]
+    live, px, A, B, C = _edges(px)
+    y0 = np.clip(np.ceil(px[..., 1].min(axis=1) - 0.5 - eps), 0, resolution).astype(np.int64)
+    y1 = np.clip(np.floor(px[..., 1].max(axis=1) - 0.5 + eps), -1, resolution - 1).astype(np.int64)
+    h = np.maximum(y1 - y0 + 1, 0)
+    face = np.repeat(np.arange(len(px)), h)
+    row = y0[face] + np.arange(len(face)) - np.repeat(np.cumsum(h) - h, h)
+    y = row + 0.5
+    lo = np.full(len(face), -np.inf)
+    hi = np.full(len(face), np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for e in range(3):
+            a, rest = A[face, e], B[face, e] * y + C[face, e] + eps  # a x + rest >= 0
+            bound = -rest / a
+            lo = np.where(a > 0, np.maximum(lo, bound), lo)
+            hi = np.where(a < 0, np.minimum(hi, bound), hi)
+            hi = np.where((a == 0) & (rest < 0), -np.inf, hi)
+    c0 = np.clip(np.ceil(lo - 0.5), 0, resolution)
+    c1 = np.clip(np.floor(hi - 0.5), -1, resolution - 1)
+    ok = c1 >= c0
+    return live[face[ok]], row[ok], c0[ok].astype(np.int64), c1[ok].astype(np.int64)
 
-    def edge(u, v):
-        return (v[:, 0] - u[:, 0]) * (p[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (p[:, 0] - u[:, 0])
 
-    e0, e1, e2 = edge(a, b), edge(b, c), edge(c, a)
-    scale = np.maximum(np.abs(np.stack([e0, e1, e2])).max(axis=0), 1.0)
-    tol = eps * scale
-    inside = ((e0 >= -tol) & (e1 >= -tol) & (e2 >= -tol)) | ((e0 <= tol) & (e1 <= tol) & (e2 <= tol))
-    return face[inside], row[inside], col[inside]
+def rasterize(px: np.ndarray, resolution: int, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every covered pixel as ``(face (k,), row (k,), col (k,))`` (see :func:`spans`)."""
+    face, row, c0, c1 = spans(px, resolution, eps)
+    n = c1 - c0 + 1
+    rep = np.repeat(np.arange(len(face)), n)
+    col = c0[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
+    return face[rep], row[rep], col
+
+
+def coverage(px: np.ndarray, resolution: int, eps: float = 1e-6) -> np.ndarray:
+    """``(r, r) int``: how many triangles cover each pixel centre (span starts and ends, summed)."""
+    _face, row, c0, c1 = spans(px, resolution, eps)
+    size = resolution * (resolution + 1)
+    diff = (np.bincount(row * (resolution + 1) + c0, minlength=size)
+            - np.bincount(row * (resolution + 1) + c1 + 1, minlength=size))
+    return np.cumsum(diff.reshape(resolution, resolution + 1)[:, :-1], axis=1)
 
 
 def render_uv(UV: np.ndarray, F: np.ndarray, resolution: int, *, style: str = "silhouette",

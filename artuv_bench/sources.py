@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import gzip
 import json
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -66,8 +67,9 @@ def _manifest(path: Path | None) -> dict[Path, dict]:
 def from_folder(root: Path, manifest: Path | None = None) -> list[SourceRecord]:
     known = _manifest(manifest)
     out = []
-    for p in sorted(root.rglob("*")):
-        if not p.is_file() or p.suffix.lower() not in FORMATS:
+    found = [Path(d) / f for d, _dirs, files in os.walk(root, followlinks=True) for f in files]
+    for p in sorted(found):
+        if p.suffix.lower() not in FORMATS:
             continue
         meta = known.get(p.resolve(), {})
         out.append(SourceRecord(

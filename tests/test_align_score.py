@@ -72,3 +72,15 @@ def test_ssim_drops_for_a_different_shape():
     other = bent_strip(straightened=False)
     s = ssim_score(m.V, m.F, m.UV, other.UV, resolution=128)["ssim"]
     assert 0.0 < s < 0.95
+
+
+def test_coverage_counts_overlapping_triangles():
+    from artuv_bench.render import coverage, rasterize
+    # two 8x8-pixel right triangles; the second shifted right by 4 pixels
+    px = np.array([[[0, 0], [8, 0], [0, 8]], [[4, 0], [12, 0], [4, 8]]], float)
+    cov = coverage(px, 16)
+    face, row, col = rasterize(px, 16)
+    assert cov.max() == 2 and (cov > 0).sum() == len(set(zip(row.tolist(), col.tolist())))
+    # pixel centres (x+0.5, y+0.5) with x+y+1 <= 8 lie in the first triangle: 36 of them
+    assert (face == 0).sum() == 36 and (face == 1).sum() == 36
+    assert cov[0, 4] == 2 and cov[0, 0] == 1 and cov[15, 15] == 0

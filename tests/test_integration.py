@@ -1,0 +1,113 @@
+"""Curation on real artist meshes from the data root (../shared/data; skipped when absent)."""
+import csv
+import shutil
+
+import pandas as pd
+import pytest
+
+from artuv_bench.curate import runner
+from artuv_bench.curate.score import Score
+from artuv_bench.islands import split_islands
+from artuv_bench.loaders import load_object
+
+pytestmark = pytest.mark.integration
+
+
+def manifest(data):
+    with open(data / "MANIFEST.csv", newline="") as fh:
+        return [r for r in csv.DictReader(fh) if r["role"] == "mesh" and r["file"].startswith("artist/")]
+
+
+def test_island_counts_match_the_manifest_for_every_artist_mesh(data, cfg):
+    """MANIFEST.csv counts islands on the raw file (no face clean-up): so do we here."""
+    tol = cfg["split"]["uv_tolerance"]
+    wrong = []
+    rows = manifest(data)
+    assert len(rows) > 800
+    for r in rows:
+        prims = load_object(data / r["file"], clean=False)
+        n = sum(len(split_islands(p, 0.0, tol)) for p in prims if p.has_uv)
+        if n != int(r["uv_islands"]):
+            wrong.append((r["file"], n, r["uv_islands"]))
+    assert wrong == []
+
+
+@pytest.fixture(scope="module")
+def corpus(data, tmp_path_factory):
+    """~30 base meshes (every 27th) and every misc model, linked (not copied) into one folder."""
+    rows = manifest(data)
+    base = sorted(r["file"] for r in rows if "/base-meshes/" in r["file"])[::27]
+    misc = sorted(r["file"] for r in rows if "/misc/" in r["file"])
+    root = tmp_path_factory.mktemp("real")
+    for f in base + misc:
+        src = data / f
+        if f.endswith(".gltf") or f.endswith(".obj"):  # keep buffers and materials beside the file
+            dst = root / src.parent.name
+            if not dst.exists():
+                dst.symlink_to(src.parent, target_is_directory=True)
+        else:
+            (root / src.name).symlink_to(src)
+    return root, {f: r for r in rows for f in [r["file"]] if f in base + misc}
+
+
+@pytest.fixture(scope="module")
+def curated(corpus, data, cfg, tmp_path_factory):
+    root, _ = corpus
+    out = tmp_path_factory.mktemp("curated")
+    summary = runner.curate(root, out, cfg, jobs=2, manifest=data / "MANIFEST.csv", progress=False)
+    return out, summary
+
+
+def test_real_corpus_end_to_end(curated, corpus, data):
+    out, summary = curated
+    _, rows = corpus
+    ingest = pd.read_parquet(out / "ingest")
+    assert len(ingest) == len(rows) and (ingest.status == "ok").all()
+    assert ingest.sha256_verified.all()  # every file checked against the manifest's sha256
+    assert set(ingest.format) == {"glb", "gltf", "obj"}
+    split = pd.read_parquet(out / "split")
+    islands = split[split.island >= 0].groupby("object_id").size()
+    by_name = {f.split("/")[-1]: r for f, r in rows.items()}
+    checked = 0
+    for obj in ingest.itertuples():
+        expected = int(by_name[obj.object_id.split("/")[-1]]["uv_islands"])
+        if obj.removed_degenerate_faces == 0 and obj.removed_duplicate_faces == 0:
+            assert islands[obj.object_id] == expected, obj.object_id
+            checked += 1
+    assert checked >= len(ingest) - 3
+    for stage in ("filter", "unwrap", "score", "select"):
+        assert summary[stage]["status"].get("error", 0) == 0, summary[stage]
+    filt = pd.read_parquet(out / "filter")
+    assert len(filt) == (split.island >= 0).sum()
+    assert {"fragment", "not_disk"} <= set(filt.reason)
+    unwrap = pd.read_parquet(out / "unwrap")
+    assert len(unwrap) == (filt.status == "ok").sum() > 100
+    data_ = pd.read_parquet(out / "dataset")
+    assert len(data_) > 0 and data_.ssim.between(0.5, 0.8).all()
+    assert (data_.n_vertices < 500).all() and (data_.n_vertices >= 5).all()
+
+
+def test_real_corpus_resumes_after_an_interruption(curated, corpus, data, cfg, tmp_path, monkeypatch):
+    root, _ = corpus
+    out = tmp_path / "again"
+    real = Score.process
+    calls = {"n": 0}
+
+    def dying(self, inputs, c):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt("interrupted during score")
+        return real(self, inputs, c)
+
+    monkeypatch.setattr(Score, "process", dying)
+    with pytest.raises(KeyboardInterrupt):
+        runner.curate(root, out, cfg, jobs=1, manifest=data / "MANIFEST.csv", progress=False)
+    monkeypatch.setattr(Score, "process", real)
+    runner.curate(root, out, cfg, jobs=1, manifest=data / "MANIFEST.csv", progress=False)
+    ref = curated[0]
+    for stage in ("ingest", "split", "filter", "unwrap", "score", "select", "dataset"):
+        a, b = pd.read_parquet(out / stage), pd.read_parquet(ref / stage)
+        key = "object_id" if stage == "ingest" else "island_id"
+        assert a[key].is_unique and len(a) == len(b)
+        pd.testing.assert_frame_equal(a, b)
+    shutil.rmtree(out)
