@@ -1,0 +1,63 @@
+import numpy as np
+import pytest
+import trimesh
+
+from artuv_bench.loaders import load_object
+from artuv_bench.mesh import MeshError
+from artuv_bench.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.writers import save, to_trimesh
+
+
+def test_scene_nodes_are_flattened_with_their_transforms(tmp_path):
+    scene = trimesh.Scene()
+    tm = to_trimesh(bent_strip())
+    T = trimesh.transformations.translation_matrix([10, 0, 0]) @ trimesh.transformations.rotation_matrix(
+        np.pi / 2, [0, 0, 1])
+    scene.add_geometry(tm, geom_name="strip", node_name="a")
+    scene.add_geometry(tm, geom_name="strip", node_name="b", transform=T)
+    scene.add_geometry(to_trimesh(cylinder_three_islands()), geom_name="cyl", node_name="c")
+    path = tmp_path / "scene.glb"
+    scene.export(path)
+    prims = load_object(path)
+    assert [p.name for p in prims] == ["cyl", "strip", "strip_1"]
+    a, b = prims[1], prims[2]
+    assert np.allclose(b.V, trimesh.transform_points(a.V, T), atol=1e-5)
+    assert np.array_equal(a.UV, b.UV)  # each primitive keeps its own UVs
+
+
+def test_mirroring_transform_keeps_faces_front_facing(tmp_path):
+    scene = trimesh.Scene()
+    tm = to_trimesh(bent_strip())
+    scene.add_geometry(tm, geom_name="s", node_name="s", transform=np.diag([-1.0, 1, 1, 1]))
+    path = tmp_path / "mirror.glb"
+    scene.export(path)
+    (p,) = load_object(path)
+    ref = bent_strip()
+    n_ref = np.cross(*(ref.V[ref.F[:, 1:]] - ref.V[ref.F[:, :1]]).transpose(1, 0, 2)).sum(0)
+    n = np.cross(*(p.V[p.F[:, 1:]] - p.V[p.F[:, :1]]).transpose(1, 0, 2)).sum(0)
+    assert np.allclose(n * [-1, 1, 1], n_ref, rtol=1e-4)  # mirrored normal, same orientation
+
+
+def test_duplicate_and_degenerate_faces_are_removed_and_counted(tmp_path):
+    m = bent_strip()
+    F = np.concatenate([m.F, m.F[:3], [[0, 0, 1]]])
+    V = m.V
+    from artuv_bench.mesh import Mesh
+    path = save(Mesh(V, F, m.UV), tmp_path / "dup.ply")
+    (p,) = load_object(path)
+    assert len(p.F) == len(m.F)
+    assert p.info == {"removed_degenerate_faces": 1, "removed_duplicate_faces": 3}
+    (raw,) = load_object(path, clean=False)
+    assert len(raw.F) == len(F)
+
+
+def test_limits_are_enforced_before_parsing(tmp_path):
+    path = save(bent_strip(), tmp_path / "s.glb")
+    with pytest.raises(MeshError, match="file_too_large"):
+        load_object(path, max_file_bytes=100)
+    with pytest.raises(MeshError, match="too_many_faces"):
+        load_object(path, max_faces=10)
+    with pytest.raises(MeshError, match="unsupported_format"):
+        load_object(tmp_path / "x.fbx")
+    with pytest.raises(MeshError, match="missing_file"):
+        load_object(tmp_path / "nope.glb")
