@@ -1,0 +1,115 @@
+"""Blender's unwrappers through ``bpy``: Smart UV Project (full) and Unwrap with the
+Angle Based, Conformal and Minimum Stretch solvers (given seams).
+
+The whole mesh becomes one Blender mesh on welded positions; chart boundaries
+(faces with different chart labels) are marked as seams; Blender unwraps and packs
+its charts into the unit square; corner UVs are read back per loop.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..loaders import weld
+from ..mesh import Mesh
+from ..unwrap.blender import _bpy, _holder, build_mesh
+from . import BUILTIN, MethodError
+
+
+def seam_edges(Fw: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """``(s, 2)`` sorted welded-vertex pairs of edges between faces of different charts."""
+    e = np.sort(Fw[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    lab = np.repeat(labels, 3)
+    order = np.lexsort((lab, e[:, 1], e[:, 0]))
+    e, lab = e[order], lab[order]
+    same = np.all(e[1:] == e[:-1], axis=1) & (lab[1:] != lab[:-1])
+    return np.unique(e[1:][same], axis=0)
+
+
+def _run(mesh: Mesh, labels: np.ndarray | None, op: str, **kw) -> Mesh:
+    bpy = _bpy()
+    index, welded = weld(mesh.V)
+    Fw = index[mesh.F]
+    me = build_mesh(bpy, welded, Fw, "eval")
+    ob = _holder(bpy)
+    old = ob.data
+    try:
+        if len(me.polygons) != len(Fw):
+            raise MethodError("blender_mesh_invalid", "Blender changed the face count")
+        if labels is not None:
+            ev = np.zeros(2 * len(me.edges), dtype=np.int32)
+            me.edges.foreach_get("vertices", ev)
+            ev = np.sort(ev.reshape(-1, 2), axis=1)
+            seams = seam_edges(Fw, labels)
+            key = ev[:, 0].astype(np.int64) * len(welded) + ev[:, 1]
+            skey = seams[:, 0].astype(np.int64) * len(welded) + seams[:, 1]
+            me.edges.foreach_set("use_seam", np.isin(key, skey))
+        me.uv_layers.new(name="UVMap")
+        ob.data = me
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        if op == "smart":
+            bpy.ops.uv.smart_project(**kw)
+        else:
+            bpy.ops.uv.unwrap(method=op, **kw)
+        bpy.ops.object.mode_set(mode="OBJECT")
+        loop_uv = np.zeros(2 * len(me.loops), dtype=np.float32)
+        me.uv_layers.active.data.foreach_get("uv", loop_uv)
+    finally:
+        if ob.mode != "OBJECT":
+            bpy.ops.object.mode_set(mode="OBJECT")
+        ob.data = old
+        bpy.data.meshes.remove(me)
+    corner = loop_uv.reshape(-1, 3, 2).astype(np.float64)
+    if not np.isfinite(corner).all() or np.ptp(corner.reshape(-1, 2), axis=0).min() <= 1e-9:
+        raise MethodError("blender_failed", "Blender left collapsed or NaN UVs (its unwrap failed)")
+    return compact(mesh, Fw, corner)
+
+
+def compact(mesh: Mesh, Fw: np.ndarray, corner: np.ndarray) -> Mesh:
+    """Corner UVs ``(m, 3, 2)`` -> shared UV vertices where (welded vertex, UV) agree."""
+    key = np.column_stack([Fw.reshape(-1).astype(np.float64), corner.reshape(-1, 2)])
+    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    return Mesh(mesh.V, mesh.F, uniq[:, 1:], inv.reshape(-1, 3), name=mesh.name)
+
+
+class _SeamedBlender:
+    solver = ""
+
+    def __init__(self, iterations: int = 10, fill_holes: bool = True):
+        self.iterations, self.fill_holes = iterations, fill_holes
+
+    def unwrap(self, mesh: Mesh, seams: np.ndarray | None = None) -> Mesh:
+        if seams is None:
+            raise MethodError("needs_seams", f"{self.info.name} parameterizes given charts; pass seams")
+        kw = dict(margin=0.001, fill_holes=self.fill_holes, correct_aspect=False)
+        if self.solver == "MINIMUM_STRETCH":
+            kw["iterations"] = self.iterations
+        return _run(mesh, np.asarray(seams), self.solver, **kw)
+
+
+class AngleBased(_SeamedBlender):
+    info = BUILTIN["blender-angle"]
+    solver = "ANGLE_BASED"
+
+
+class Conformal(_SeamedBlender):
+    info = BUILTIN["blender-conformal"]
+    solver = "CONFORMAL"
+
+
+class MinStretch(_SeamedBlender):
+    info = BUILTIN["blender-minstretch"]
+    solver = "MINIMUM_STRETCH"
+
+
+class SmartProject:
+    info = BUILTIN["blender-smart"]
+
+    def __init__(self, angle_limit_deg: float = 66.0, island_margin: float = 0.0):
+        self.angle_limit, self.margin = math.radians(angle_limit_deg), island_margin
+
+    def unwrap(self, mesh: Mesh, seams=None) -> Mesh:
+        return _run(mesh, None, "smart", angle_limit=self.angle_limit, island_margin=self.margin,
+                    correct_aspect=False, scale_to_bounds=False)

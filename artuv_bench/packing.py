@@ -1,0 +1,96 @@
+"""The common packer: every method's charts are repacked the same way before
+utilization and texel-unit distortion are measured.
+
+Two packers: xatlas's pack-only mode (``add_uv_mesh`` + ``generate``) and
+Blender's ``pack_islands`` (CONCAVE shape method).  Charts are moved, rotated and
+uniformly scaled only: their shapes (and so every scale-free metric) are kept.
+The packed UV lies in the unit square.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mesh import Mesh
+
+PACKERS = ("xatlas", "blender-concave")
+
+
+@dataclass(frozen=True)
+class PackSettings:
+    packer: str = "xatlas"
+    resolution: int = 1024      # xatlas atlas size in texels
+    padding: int = 2            # texels between charts (xatlas)
+    margin: float = 0.002       # Blender margin (fraction, SCALED method)
+    rotate: bool = True
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def pack_xatlas(mesh: Mesh, s: PackSettings) -> Mesh:
+    import xatlas
+
+    atlas = xatlas.Atlas()
+    atlas.add_uv_mesh(np.ascontiguousarray(mesh.UV, dtype=np.float32),
+                      np.ascontiguousarray(mesh.FUV, dtype=np.uint32))
+    po = xatlas.PackOptions()
+    po.resolution = s.resolution
+    po.padding = s.padding
+    po.rotate_charts = s.rotate
+    po.bilinear = True
+    atlas.generate(pack_options=po)
+    if atlas.atlas_count != 1:
+        raise RuntimeError(f"xatlas packed into {atlas.atlas_count} atlases, expected 1")
+    _vmap, indices, uvs = atlas[0]
+    w, h = atlas.width, atlas.height
+    uv = uvs * [w, h] / float(max(w, h))
+    return Mesh(mesh.V, mesh.F, uv, indices.astype(np.int64), name=mesh.name)
+
+
+def pack_blender(mesh: Mesh, s: PackSettings) -> Mesh:
+    from .loaders import weld
+    from .unwrap.blender import _bpy, _holder, build_mesh
+
+    bpy = _bpy()
+    Fw = weld(mesh.V)[0][mesh.F]
+    me = build_mesh(bpy, weld(mesh.V)[1], Fw, "pack")
+    ob = _holder(bpy)
+    old = ob.data
+    try:
+        me.uv_layers.new(name="UVMap")
+        me.uv_layers.active.data.foreach_set("uv", mesh.corner_uv.reshape(-1).astype(np.float32))
+        ob.data = me
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        bpy.ops.uv.select_all(action="SELECT")
+        bpy.ops.uv.pack_islands(shape_method="CONCAVE", margin=s.margin, rotate=s.rotate, scale=True,
+                                udim_source="CLOSEST_UDIM")
+        bpy.ops.object.mode_set(mode="OBJECT")
+        loop_uv = np.zeros(2 * len(me.loops), dtype=np.float32)
+        me.uv_layers.active.data.foreach_get("uv", loop_uv)
+    finally:
+        if ob.mode != "OBJECT":
+            bpy.ops.object.mode_set(mode="OBJECT")
+        ob.data = old
+        bpy.data.meshes.remove(me)
+    corner = loop_uv.reshape(-1, 3, 2).astype(np.float64)
+    # keep the input's UV sharing: a UV vertex takes the packed position of its first corner
+    uv = np.zeros_like(mesh.UV)
+    uv[mesh.FUV.reshape(-1)] = corner.reshape(-1, 2)
+    return Mesh(mesh.V, mesh.F, uv, mesh.FUV.copy(), name=mesh.name)
+
+
+def pack(mesh: Mesh, settings: PackSettings | None = None) -> tuple[Mesh, float]:
+    """Repack ``mesh``'s charts into the unit square; returns ``(packed, seconds)``."""
+    s = settings or PackSettings()
+    t0 = time.perf_counter()
+    if s.packer == "xatlas":
+        out = pack_xatlas(mesh, s)
+    elif s.packer == "blender-concave":
+        out = pack_blender(mesh, s)
+    else:
+        raise ValueError(f"unknown packer {s.packer!r}; choose from {PACKERS}")
+    return out, time.perf_counter() - t0
