@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -44,6 +45,62 @@ def cmd_curate(args) -> int:
     return 0
 
 
+def _data_root(arg: str | None) -> Path | None:
+    import os
+    root = arg or os.environ.get("ARTUV_BENCH_DATA") or ""
+    return Path(root) if root else None
+
+
+def cmd_evaluate(args) -> int:
+    from .benchmarks import custom, get_benchmark
+    from .evaluate import EvalConfig, evaluate
+    from .packing import PackSettings
+
+    if args.benchmark == "custom":
+        if not args.folder:
+            raise ValueError("--benchmark custom needs --folder DIR")
+        bench = custom(args.folder, protocol=args.protocol or "full")
+    else:
+        bench = get_benchmark(args.benchmark, **({"n": args.n} if args.benchmark == "artuv" and args.n else {}))
+    options = {}
+    if args.cmd:
+        options["cmd"] = args.cmd
+        options["timeout"] = args.timeout
+    for kv in args.option or []:
+        k, _, v = kv.partition("=")
+        try:
+            options[k] = json.loads(v)
+        except json.JSONDecodeError:
+            options[k] = v
+    cfg = EvalConfig(args.method, bench, _data_root(args.data), out=Path(args.out), jobs=args.jobs,
+                     timeout=args.timeout, memory_mb=args.memory_mb, seams=args.seams or "",
+                     pack=PackSettings(packer=args.packer) if args.packer else None, options=options,
+                     force=args.force)
+    rec = evaluate(cfg, progress=not args.quiet)
+    c = rec["counts"]
+    print(f"{args.method} on {bench.name} v{bench.version}: {c['ok']} ok, {c['failed']} failed, "
+          f"{c['skipped']} already computed -> {rec['results']}")
+    return 0 if c["failed"] == 0 else 1
+
+
+def cmd_methods(args) -> int:
+    from .methods import method_infos
+    print(f"{'name':<20} {'version':<24} {'seams':<6} {'license':<18} reference")
+    for m in method_infos():
+        print(f"{m.name:<20} {m.version:<24} {'needs' if m.needs_seams else 'full':<6} {m.license:<18} {m.reference}")
+    return 0
+
+
+def cmd_benchmarks(args) -> int:
+    from .benchmarks import BENCHMARKS
+    for name, make in BENCHMARKS.items():
+        b = make()
+        print(f"{b.name:<8} v{b.version:<8} {b.protocol:<12} {len(b.meshes):>4} meshes  main: {b.main_metric:<12} "
+              f"packer: {b.packer:<16} {b.description}")
+    print("custom   (any folder: --benchmark custom --folder DIR [--protocol full|given_seams])")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="artuv-bench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -61,6 +118,33 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--backend", choices=["blender", "slim"], help="unwrap backend (overrides the config)")
     c.add_argument("--quiet", action="store_true", help="no progress bars")
     c.set_defaults(func=cmd_curate)
+
+    e = sub.add_parser("evaluate", help="run an unwrapper on a benchmark and write results")
+    e.add_argument("--method", required=True, help="built-in name, plugin name, 'module:factory', or 'cmd'")
+    e.add_argument("--benchmark", required=True, choices=["fam", "artuv", "custom"])
+    e.add_argument("--out", default="results", help="results folder (default: results/)")
+    e.add_argument("--data", help="data root (default: $ARTUV_BENCH_DATA)")
+    e.add_argument("--jobs", type=int, default=1, help="meshes evaluated at once")
+    e.add_argument("--timeout", type=float, default=600.0, help="seconds per mesh before the worker is killed")
+    e.add_argument("--memory-mb", type=int, default=16000, help="address-space limit of a worker (0: none)")
+    e.add_argument("--seams", help="seam provider for seam-needing methods on fam (default: xatlas)")
+    e.add_argument("--packer", choices=["xatlas", "blender-concave"], help="common packer (default: per benchmark)")
+    e.add_argument("--cmd", help="external command for --method cmd, e.g. \"tool {input} {output}\"")
+    e.add_argument("--option", action="append", help="method option KEY=VALUE (JSON values), repeatable")
+    e.add_argument("--n", type=int, help="artuv benchmark size (default 100)")
+    e.add_argument("--folder", help="meshes of a custom benchmark")
+    e.add_argument("--protocol", choices=["full", "given_seams"], help="custom benchmark protocol")
+    e.add_argument("--force", action="store_true", help="recompute meshes that already have results")
+    e.add_argument("--quiet", action="store_true")
+    e.set_defaults(func=cmd_evaluate)
+
+    sub.add_parser("methods", help="list the unwrappers").set_defaults(func=cmd_methods)
+    sub.add_parser("benchmarks", help="list the benchmarks").set_defaults(func=cmd_benchmarks)
+    try:
+        from .download import add_parser as add_download
+        add_download(sub)
+    except ImportError:
+        pass
     return p
 
 

@@ -1,0 +1,163 @@
+"""Benchmarks as validated data: name, version, pinned meshes, protocol, main metric.
+
+- ``fam``: the 15 FAM shapes (geometry only); protocol ``full`` (the method cuts
+  and flattens).  The paper reports distortion, runtime and fragments.
+- ``artuv``: an ArtUV-200K-style test set: ``n`` artist-UV objects of the
+  base-mesh corpus chosen by a fixed hash of their content (see
+  :func:`artuv_split`), protocol ``given_seams`` (the artist's islands are the
+  charts).  The paper reports distortion, utilization and an artist-level user
+  study (we report measurable proxies instead).
+- ``custom``: any folder of meshes, either protocol.
+
+Mesh lists and sha256 come from the packaged manifest (``artuv_bench/data/manifest.csv``,
+the same file as the data root's ``MANIFEST.csv``); a data root is checked
+against them before a run.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .mesh import Mesh
+
+PROTOCOLS = ("full", "given_seams")
+SPLIT_SALT = "artuv-bench/artuv-test/v1"
+
+
+@dataclass(frozen=True)
+class BenchmarkMesh:
+    name: str
+    file: str          # relative to the data root (or absolute for custom benchmarks)
+    sha256: str
+    license: str = ""
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    name: str
+    version: str
+    protocol: str
+    main_metric: str
+    meshes: tuple[BenchmarkMesh, ...]
+    description: str = ""
+    packer: str = "xatlas"
+    reported_metrics: tuple[str, ...] = ()
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {PROTOCOLS}")
+        names = [m.name for m in self.meshes]
+        if len(set(names)) != len(names):
+            raise ValueError(f"benchmark {self.name}: mesh names are not unique")
+
+    def path(self, mesh: BenchmarkMesh, data_root: Path | None) -> Path:
+        p = Path(mesh.file)
+        return p if p.is_absolute() else Path(data_root or ".") / p
+
+    def validate(self, data_root: Path | None) -> list[str]:
+        """Problems with the local files (missing, wrong hash); empty when all is well."""
+        from .curate.ingest import sha256_file
+
+        problems = []
+        for m in self.meshes:
+            p = self.path(m, data_root)
+            if not p.is_file():
+                problems.append(f"{m.name}: {p} is missing")
+            elif m.sha256 and sha256_file(str(p)) != m.sha256:
+                problems.append(f"{m.name}: {p} does not match the pinned sha256")
+        return problems
+
+    def summary(self) -> dict:
+        return {"name": self.name, "version": self.version, "protocol": self.protocol,
+                "main_metric": self.main_metric, "packer": self.packer, "meshes": len(self.meshes),
+                "mesh_sha256": {m.name: m.sha256 for m in self.meshes}, "description": self.description}
+
+
+def manifest_rows() -> list[dict]:
+    with resources.files("artuv_bench.data").joinpath("manifest.csv").open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def fam() -> Benchmark:
+    rows = [r for r in manifest_rows() if r["file"].startswith("fam/") and r["role"] == "mesh"]
+    meshes = tuple(BenchmarkMesh(Path(r["file"]).stem, r["file"], r["sha256"], r["license"])
+                   for r in sorted(rows, key=lambda r: r["file"]))
+    return Benchmark(
+        "fam", "1", "full", "distortion", meshes,
+        "FAM benchmark shapes (closest public versions; see the data README); no seams given",
+        packer="xatlas", reported_metrics=("distortion", "runtime_s", "fragments"))
+
+
+def artuv_split(rows: list[dict], n: int) -> list[dict]:
+    """The ``n`` objects with the smallest ``sha256(SPLIT_SALT + ':' + file sha256)``.
+
+    Fixed by content, independent of file names and of the order of the corpus;
+    models must not train on these objects (see :func:`artuv_test_objects`).
+    """
+    def rank(r):
+        return hashlib.sha256(f"{SPLIT_SALT}:{r['sha256']}".encode()).hexdigest()
+    return sorted(rows, key=rank)[:n]
+
+
+def _artist_rows() -> list[dict]:
+    return [r for r in manifest_rows() if r["file"].startswith("artist/base-meshes/") and r["role"] == "mesh"]
+
+
+def artuv(n: int = 100) -> Benchmark:
+    chosen = artuv_split(_artist_rows(), n)
+    meshes = tuple(BenchmarkMesh(r["object"], r["file"], r["sha256"], r["license"])
+                   for r in sorted(chosen, key=lambda r: r["object"]))
+    return Benchmark(
+        "artuv", f"1-n{n}", "given_seams", "distortion", meshes,
+        f"{n} artist-UV base meshes chosen by a salted content hash; the artist's UV islands are the charts",
+        packer="blender-concave", reported_metrics=("distortion", "utilization", "artist_level"),
+        extra={"split_salt": SPLIT_SALT})
+
+
+def artuv_test_objects(n: int = 100) -> set[str]:
+    """sha256 of every artuv-benchmark test object (training code asserts it excludes them)."""
+    return {r["sha256"] for r in artuv_split(_artist_rows(), n)}
+
+
+def custom(folder: str | Path, protocol: str = "full", name: str = "custom") -> Benchmark:
+    from .curate.ingest import sha256_file
+    from .loaders import FORMATS
+
+    folder = Path(folder).resolve()
+    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in FORMATS and p.is_file())
+    meshes = tuple(BenchmarkMesh(p.relative_to(folder).with_suffix("").as_posix().replace("/", "__"), str(p),
+                                 sha256_file(str(p))) for p in files)
+    digest = hashlib.sha256("".join(m.sha256 for m in meshes).encode()).hexdigest()[:12]
+    return Benchmark(name, digest, protocol, "distortion", meshes, f"meshes under {folder}",
+                     packer="xatlas")
+
+
+BENCHMARKS = {"fam": fam, "artuv": artuv}
+
+
+def get_benchmark(name: str, **kw) -> Benchmark:
+    if name in BENCHMARKS:
+        return BENCHMARKS[name](**kw)
+    raise ValueError(f"unknown benchmark {name!r}; choose from {sorted(BENCHMARKS)} or 'custom'")
+
+
+def load_mesh(path: Path) -> Mesh:
+    """All primitives of a file merged into one mesh (UVs kept when every primitive has them)."""
+    from .loaders import load_object
+
+    prims = load_object(path)
+    offs = np.cumsum([0] + [len(p.V) for p in prims])
+    V = np.concatenate([p.V for p in prims])
+    F = np.concatenate([p.F + o for p, o in zip(prims, offs)])
+    if all(p.has_uv for p in prims):
+        uoffs = np.cumsum([0] + [len(p.UV) for p in prims])
+        UV = np.concatenate([p.UV for p in prims])
+        FUV = np.concatenate([p.FUV + o for p, o in zip(prims, uoffs)])
+        return Mesh(V, F, UV, FUV, name=path.stem)
+    return Mesh(V, F, name=path.stem)

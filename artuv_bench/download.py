@@ -1,0 +1,569 @@
+"""``artuv-bench download``: fetch the benchmark's public meshes from their pinned sources.
+
+The package ships only metadata (``artuv_bench/data/manifest.csv``, a copy of the data root's
+``MANIFEST.csv``). Every row names a GitHub repository, a path in it and a 40-hex commit, so each file
+is fetched from ``{base}/{source_repo}/{commit}/{source_path}`` (``base`` defaults to
+``https://raw.githubusercontent.com``), checked against the manifest's sha256 and written to
+``{out}/{file}``. The result is a data root like ``../shared/data``: the same layout, a ``MANIFEST.csv``
+listing the files that are present and verified, and a short ``README.md``.
+
+Writes are atomic (``<name>.part`` then ``os.replace``), files already present with the right sha256 are
+skipped (so an interrupted run resumes), transient errors are retried with exponential backoff, and one
+failing file never stops the others: every failure is reported with its reason in the summary.
+
+Standard library only (``urllib.request``); ``tqdm`` draws the progress bar.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import http.client
+import io
+import os
+import re
+import socket
+import sys
+import threading
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from collections.abc import Iterable, Mapping
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+from . import __version__
+
+DEFAULT_BASE_URL = "https://raw.githubusercontent.com"
+BASE_URL_ENV = "ARTUV_BENCH_DOWNLOAD_BASE"
+DATA_ENV = "ARTUV_BENCH_DATA"
+
+#: Named sets: ``file`` prefixes (``None``: every row).
+SETS: dict[str, tuple[str, ...] | None] = {
+    "fam": ("fam/",),
+    "base-meshes": ("artist/base-meshes/",),
+    "misc": ("artist/misc/",),
+    "all": None,
+}
+
+REQUIRED_COLUMNS = ("file", "source_repo", "source_path", "commit", "sha256")
+SOURCE_COLUMNS = ("source_repo", "source_path", "commit")
+README_MARKER = "<!-- written by artuv-bench download -->"
+
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
+_CHUNK = 1 << 20
+#: HTTP statuses worth retrying (everything else, 404 included, is final).
+_RETRY_STATUS = {408, 425, 429, 500, 502, 503, 504}
+
+Row = dict[str, str]
+
+
+# --------------------------------------------------------------------------------------------- manifest
+
+
+def shipped_manifest():
+    """The manifest shipped as package data (an ``importlib.resources`` Traversable)."""
+    return resources.files("artuv_bench.data") / "manifest.csv"
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        if v != v:  # NaN (pandas' empty cell)
+            return ""
+        if v.is_integer():
+            return str(int(v))
+    return str(v).strip() if isinstance(v, str) else str(v)
+
+
+def _read_csv_text(text: str) -> list[Row]:
+    return [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(io.StringIO(text, newline=""))]
+
+
+def load_manifest(manifest: Any = None) -> list[Row]:
+    """Manifest rows as ``list[dict[str, str]]`` (empty cells are ``""``).
+
+    ``manifest`` may be ``None`` (the shipped copy), a path to a CSV, a pandas DataFrame or an iterable
+    of mappings (e.g. ``csv.DictReader`` rows). Raises ``ValueError`` when a required column is missing.
+    """
+    if manifest is None:
+        rows = _read_csv_text(shipped_manifest().read_text(encoding="utf-8"))
+    elif isinstance(manifest, (str, os.PathLike)):
+        rows = _read_csv_text(Path(manifest).read_text(encoding="utf-8"))
+    elif hasattr(manifest, "to_dict") and hasattr(manifest, "columns"):  # pandas DataFrame
+        rows = [{str(k): _cell(v) for k, v in r.items()} for r in manifest.to_dict("records")]
+    elif isinstance(manifest, Iterable):
+        rows = []
+        for r in manifest:
+            if not isinstance(r, Mapping):
+                raise ValueError(f"manifest rows must be mappings, got {type(r).__name__}")
+            rows.append({str(k): _cell(v) for k, v in r.items()})
+    else:
+        raise ValueError(f"cannot read a manifest from {type(manifest).__name__}")
+    if rows:
+        missing = [c for c in REQUIRED_COLUMNS if c not in rows[0]]
+        if missing:
+            raise ValueError(f"manifest lacks column(s) {', '.join(missing)}")
+    return rows
+
+
+def select(rows: list[Row], which: str | Iterable[str] = "all") -> list[Row]:
+    """Rows of the named set(s) (``fam``, ``base-meshes``, ``misc``, ``all``), manifest order kept."""
+    names = [which] if isinstance(which, str) else list(which)
+    unknown = [n for n in names if n not in SETS]
+    if unknown or not names:
+        raise ValueError(f"unknown set {', '.join(unknown) or '(none)'}; choose from {', '.join(SETS)}")
+    if any(SETS[n] is None for n in names):
+        return list(rows)
+    prefixes = tuple(p for n in names for p in SETS[n])  # type: ignore[union-attr]
+    return [r for r in rows if r.get("file", "").startswith(prefixes)]
+
+
+def missing_source(row: Mapping[str, str]) -> str:
+    """Why ``row`` cannot be fetched (``""`` when it can)."""
+    empty = [c for c in SOURCE_COLUMNS if not row.get(c, "").strip()]
+    if empty:
+        return f"no source in the manifest ({', '.join(empty)} empty)"
+    if len([s for s in row["source_repo"].split("/") if s]) != 2:
+        return f"source_repo {row['source_repo']!r} is not owner/name"
+    return ""
+
+
+def resolve_base_url(base_url: str | None = None) -> str:
+    """``base_url``, else ``$ARTUV_BENCH_DOWNLOAD_BASE``, else raw.githubusercontent.com (no trailing /)."""
+    base = base_url or os.environ.get(BASE_URL_ENV, "") or DEFAULT_BASE_URL
+    scheme = urllib.parse.urlsplit(base).scheme
+    if scheme not in ("http", "https", "file"):
+        raise ValueError(f"base URL {base!r} must be http(s):// or file://")
+    return base.rstrip("/")
+
+
+def file_url(row: Mapping[str, str], base_url: str | None = None) -> str:
+    """``{base}/{owner}/{repo}/{commit}/{source_path}`` with every path segment percent-encoded."""
+    why = missing_source(row)
+    if why:
+        raise ValueError(f"{row.get('file', '?')}: {why}")
+    segments = [*row["source_repo"].split("/"), row["commit"].strip(), *row["source_path"].split("/")]
+    path = "/".join(urllib.parse.quote(s, safe="") for s in segments if s)
+    return f"{resolve_base_url(base_url)}/{path}"
+
+
+def default_out() -> Path:
+    """``$ARTUV_BENCH_DATA`` if set, else ``./data``."""
+    return Path(os.environ.get(DATA_ENV) or "data")
+
+
+def _safe_relpath(file: str) -> PurePosixPath | None:
+    p = PurePosixPath(file)
+    if not file or "\\" in file or p.is_absolute() or any(part in ("", ".", "..") for part in file.split("/")):
+        return None
+    return p
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(_CHUNK), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+# --------------------------------------------------------------------------------------------- results
+
+
+@dataclass
+class FileResult:
+    file: str
+    status: str  # "downloaded" | "skipped" | "failed"
+    url: str = ""
+    reason: str = ""
+    bytes: int = 0
+    attempts: int = 0
+
+
+@dataclass
+class DownloadSummary:
+    out: Path
+    base_url: str
+    sets: list[str]
+    results: list[FileResult] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def _with(self, status: str) -> list[FileResult]:
+        return [r for r in self.results if r.status == status]
+
+    @property
+    def downloaded(self) -> list[FileResult]:
+        return self._with("downloaded")
+
+    @property
+    def skipped(self) -> list[FileResult]:
+        return self._with("skipped")
+
+    @property
+    def failed(self) -> list[FileResult]:
+        return self._with("failed")
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+    def format(self) -> str:
+        mb = sum(r.bytes for r in self.downloaded) / 1e6
+        lines = [f"download {'+'.join(self.sets)} -> {self.out}  (from {self.base_url}, {self.seconds:.1f} s)",
+                 f"  downloaded: {len(self.downloaded)} ({mb:.1f} MB)",
+                 f"  skipped (already present, sha256 ok): {len(self.skipped)}",
+                 f"  failed: {len(self.failed)}"]
+        for r in self.failed:
+            lines.append(f"    {r.file}: {r.reason}" + (f"  [{r.url}]" if r.url else ""))
+        return "\n".join(lines)
+
+
+class _Permanent(Exception):
+    """A failure that retrying will not fix."""
+
+
+# --------------------------------------------------------------------------------------------- fetching
+
+
+def _fetch(url: str, part: Path, expected_bytes: int | None, timeout: float, on_bytes) -> tuple[str, int]:
+    """Stream ``url`` into ``part``; return (sha256, size). Raises ``_Permanent`` or transient errors."""
+    req = urllib.request.Request(url, headers={"User-Agent": f"artuv-bench/{__version__}"})
+    h = hashlib.sha256()
+    size = 0
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as resp, open(part, "wb") as fh:
+            while True:
+                chunk = resp.read(_CHUNK)
+                if not chunk:
+                    break
+                size += len(chunk)
+                if expected_bytes is not None and size > expected_bytes:
+                    raise _Permanent(f"server sent more than the manifest's {expected_bytes} bytes")
+                h.update(chunk)
+                fh.write(chunk)
+                on_bytes(len(chunk))
+    except urllib.error.HTTPError as exc:
+        if exc.code in _RETRY_STATUS:
+            raise
+        raise _Permanent(f"HTTP {exc.code} {exc.reason}") from None
+    except urllib.error.URLError as exc:
+        if isinstance(exc.reason, FileNotFoundError):  # file:// mirror without the file
+            raise _Permanent(f"not found: {exc.reason}") from None
+        raise
+    return h.hexdigest(), size
+
+
+def _transient_reason(exc: BaseException) -> str:
+    if isinstance(exc, urllib.error.HTTPError):
+        return f"HTTP {exc.code} {exc.reason}"
+    if isinstance(exc, (TimeoutError, socket.timeout)) or (
+            isinstance(exc, urllib.error.URLError) and isinstance(exc.reason, (TimeoutError, socket.timeout))):
+        return "timed out"
+    if isinstance(exc, urllib.error.URLError):
+        return f"network error: {exc.reason}"
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _unlink(p: Path) -> None:
+    try:
+        p.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def _download_one(row: Row, out: Path, base_url: str, retries: int, backoff: float, timeout: float,
+                  on_bytes) -> FileResult:
+    file = row["file"]
+    rel = _safe_relpath(file)
+    if rel is None:
+        return FileResult(file, "failed", reason="unsafe path in the manifest (absolute or with ..)")
+    want = row.get("sha256", "").strip().lower()
+    if not _SHA256.match(want):
+        return FileResult(file, "failed", reason="manifest has no valid sha256 (refusing an unverified file)")
+    expected = int(row["bytes"]) if row.get("bytes", "").strip().isdigit() else None
+    dest = out.joinpath(*rel.parts)
+    if dest.is_file() and (expected is None or dest.stat().st_size == expected) and sha256_file(dest) == want:
+        on_bytes(expected or 0)
+        return FileResult(file, "skipped", bytes=dest.stat().st_size)
+    why = missing_source(row)
+    if why:
+        return FileResult(file, "failed", reason=why)
+    url = file_url(row, base_url)
+    part = dest.with_name(dest.name + ".part")
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return FileResult(file, "failed", url, f"cannot create {dest.parent}: {exc}")
+    reason = ""
+    for attempt in range(1, retries + 2):
+        got = 0
+
+        def count(n: int) -> None:
+            nonlocal got
+            got += n
+            on_bytes(n)
+
+        try:
+            digest, size = _fetch(url, part, expected, timeout, count)
+        except _Permanent as exc:
+            _unlink(part)
+            on_bytes(-got)
+            return FileResult(file, "failed", url, str(exc), attempts=attempt)
+        except (urllib.error.URLError, http.client.HTTPException, ConnectionError, TimeoutError,
+                socket.timeout) as exc:
+            _unlink(part)
+            on_bytes(-got)
+            reason = _transient_reason(exc)
+            if attempt <= retries and backoff > 0:
+                time.sleep(backoff * 2 ** (attempt - 1))
+            continue
+        except OSError as exc:  # local disk trouble: not worth retrying
+            _unlink(part)
+            on_bytes(-got)
+            return FileResult(file, "failed", url, f"cannot write {part}: {exc}", attempts=attempt)
+        if digest != want:
+            _unlink(part)
+            if expected is not None and size < expected and attempt <= retries:  # cut short: try again
+                reason = f"truncated ({size} of {expected} bytes)"
+                on_bytes(-got)
+                if backoff > 0:
+                    time.sleep(backoff * 2 ** (attempt - 1))
+                continue
+            size_note = f", {size} bytes vs {expected} expected" if expected is not None and size != expected else ""
+            return FileResult(file, "failed", url, f"sha256 mismatch (got {digest[:12]}…, manifest "
+                              f"{want[:12]}…{size_note})", bytes=size, attempts=attempt)
+        os.replace(part, dest)
+        return FileResult(file, "downloaded", url, bytes=size, attempts=attempt)
+    return FileResult(file, "failed", url, f"{reason} (after {retries + 1} attempts)", attempts=retries + 1)
+
+
+# --------------------------------------------------------------------------------------------- root files
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    part = path.with_name(path.name + ".part")
+    with open(part, "w", encoding="utf-8", newline="") as fh:
+        fh.write(text)
+    os.replace(part, path)
+
+
+def manifest_text(rows: list[Row]) -> str:
+    """Rows as CSV text (same dialect as the shipped manifest: minimal quoting, ``\\n`` line ends)."""
+    fields: list[str] = []
+    for r in rows:
+        fields += [k for k in r if k not in fields]
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=fields or list(REQUIRED_COLUMNS), lineterminator="\n", restval="")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _present_rows(rows: list[Row], out: Path, verified: set[str]) -> list[Row]:
+    """Manifest rows whose file is in ``out`` with the right sha256 (``verified`` ones are known good)."""
+    keep = []
+    for r in rows:
+        rel = _safe_relpath(r.get("file", ""))
+        if rel is None:
+            continue
+        if r["file"] in verified:
+            keep.append(r)
+            continue
+        p = out.joinpath(*rel.parts)
+        want = r.get("sha256", "").strip().lower()
+        if p.is_file() and _SHA256.match(want) and sha256_file(p) == want:
+            keep.append(r)
+    return keep
+
+
+def _readme(summary: DownloadSummary, present: int, total: int) -> str:
+    return f"""{README_MARKER}
+# artuv-bench data root
+
+Written by `artuv-bench download` (artuv-bench {__version__}). Every file here was fetched unchanged
+from the public repository, path and commit that `MANIFEST.csv` names for it, from
+`{summary.base_url}/{{source_repo}}/{{commit}}/{{source_path}}`, and checked against the manifest's
+sha256. Licenses are as the manifest's `license` column states; they are those of the source repositories
+and the original model authors, not of artuv-bench.
+
+`MANIFEST.csv` lists the {present} of the {total} known files that are present and verified here. Run
+`artuv-bench download all --out {summary.out}` to fetch the rest (files already present are skipped).
+Point the project at this folder with `ARTUV_BENCH_DATA={summary.out}`.
+
+Sets: `fam/` (the 15 FAM benchmark meshes), `artist/base-meshes/` (CC0 GLB objects with hand-made UVs),
+`artist/misc/` (textured models in other formats and layouts; their image textures are not part of the
+manifest, so OBJ/glTF files load with geometry and UVs but without images).
+"""
+
+
+def write_root_files(rows: list[Row], summary: DownloadSummary) -> list[Row]:
+    """Write ``MANIFEST.csv`` (rows present and verified) and ``README.md`` at ``summary.out``.
+
+    A ``README.md`` not written by this command (no marker line) is left alone.
+    """
+    out = summary.out
+    out.mkdir(parents=True, exist_ok=True)
+    verified = {r.file for r in summary.results if r.status in ("downloaded", "skipped")}
+    present = _present_rows(rows, out, verified)
+    text = manifest_text(present)
+    target = out / "MANIFEST.csv"
+    if not (target.is_file() and target.read_text(encoding="utf-8") == text):
+        _write_atomic(target, text)
+    readme = out / "README.md"
+    if not readme.exists() or readme.read_text(encoding="utf-8", errors="replace").startswith(README_MARKER):
+        _write_atomic(readme, _readme(summary, len(present), len(rows)))
+    return present
+
+
+# --------------------------------------------------------------------------------------------- entry points
+
+
+def plan(which: str | Iterable[str] = "all", manifest: Any = None,
+         base_url: str | None = None) -> list[tuple[Row, str, str]]:
+    """``(row, url, problem)`` for every file of the set(s); ``url`` is ``""`` when ``problem`` says why."""
+    base = resolve_base_url(base_url)
+    out = []
+    for r in select(load_manifest(manifest), which):
+        why = missing_source(r)
+        out.append((r, "" if why else file_url(r, base), why))
+    return out
+
+
+def download(which: str | Iterable[str] = "all", out: str | os.PathLike | None = None, *,
+             manifest: Any = None, base_url: str | None = None, jobs: int = 4, retries: int = 3,
+             backoff: float = 1.0, timeout: float = 60.0, progress: bool = True,
+             root_files: bool = True) -> DownloadSummary:
+    """Fetch the files of set(s) ``which`` into ``out`` and verify them; never raises for one file.
+
+    ``manifest``: see :func:`load_manifest` (default: the shipped copy). ``base_url`` replaces
+    ``https://raw.githubusercontent.com`` (default: ``$ARTUV_BENCH_DOWNLOAD_BASE``). ``retries`` extra
+    attempts per file on transient errors (timeouts, connection errors, HTTP 408/429/5xx), waiting
+    ``backoff * 2**k`` seconds between them; 404 and sha256 mismatches are final. ``timeout`` is the
+    per-socket-operation timeout in seconds. ``root_files`` writes ``MANIFEST.csv`` and ``README.md``.
+    """
+    if jobs < 1:
+        raise ValueError("jobs must be >= 1")
+    if retries < 0 or backoff < 0 or timeout <= 0:
+        raise ValueError("retries and backoff must be >= 0 and timeout > 0")
+    names = [which] if isinstance(which, str) else list(which)
+    base = resolve_base_url(base_url)
+    out_path = Path(out) if out is not None else default_out()
+    rows = load_manifest(manifest)
+    chosen = select(rows, names)
+    summary = DownloadSummary(out=out_path, base_url=base, sets=names)
+    t0 = time.monotonic()
+
+    # one task per distinct file; conflicting duplicate rows are failures, identical ones collapse
+    by_file: dict[str, Row] = {}
+    results: list[FileResult] = []
+    conflicts: set[str] = set()
+    for r in chosen:
+        f = r.get("file", "")
+        if f in by_file and by_file[f] != r:
+            conflicts.add(f)
+        by_file.setdefault(f, r)
+    for f in sorted(conflicts):
+        results.append(FileResult(f, "failed", reason="conflicting duplicate rows in the manifest"))
+    tasks = [r for f, r in by_file.items() if f not in conflicts]
+
+    total = sum(int(r["bytes"]) for r in tasks if r.get("bytes", "").strip().isdigit())
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total, unit="B", unit_scale=True, desc="download",
+                   file=sys.stderr, dynamic_ncols=True)
+    lock = threading.Lock()
+
+    def on_bytes(n: int) -> None:
+        if bar is not None and n:
+            with lock:
+                bar.update(n)
+
+    out_path.mkdir(parents=True, exist_ok=True)
+    try:
+        with ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="artuv-dl") as pool:
+            futures = {pool.submit(_download_one, r, out_path, base, retries, backoff, timeout, on_bytes): r
+                       for r in tasks}
+            for fut in as_completed(futures):
+                try:
+                    res = fut.result()
+                except Exception as exc:  # a bug or an unexpected error: report it, keep going
+                    res = FileResult(futures[fut]["file"], "failed", reason=f"{type(exc).__name__}: {exc}")
+                results.append(res)
+                if bar is not None:
+                    with lock:
+                        if res.status == "failed":
+                            bar.write(f"FAILED {res.file}: {res.reason}", file=sys.stderr)
+                        bar.set_postfix_str(f"{res.status} {res.file}", refresh=False)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    order = {f: i for i, f in enumerate(by_file)}
+    summary.results = sorted(results, key=lambda r: order.get(r.file, -1))
+    if root_files:
+        write_root_files(rows, summary)
+    summary.seconds = time.monotonic() - t0
+    return summary
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``download`` on an ``argparse`` subparsers object (``set_defaults(func=cmd_download)``)."""
+    d = subparsers.add_parser(
+        "download", help="fetch the benchmark's public meshes from their pinned GitHub sources",
+        description="Fetch the files of a set from the repositories and commits that the shipped manifest "
+                    "names, verify each sha256 and lay them out as a data root.")
+    d.add_argument("sets", nargs="+", choices=list(SETS), metavar="SET",
+                   help=f"one or more of: {', '.join(SETS)}")
+    d.add_argument("--out", help=f"data root to write (default: ${DATA_ENV} if set, else ./data)")
+    d.add_argument("--jobs", type=int, default=4, help="parallel downloads (default: 4)")
+    d.add_argument("--base-url", help=f"replaces {DEFAULT_BASE_URL} (default: ${BASE_URL_ENV} if set)")
+    d.add_argument("--retries", type=int, default=3, help="extra attempts on transient errors (default: 3)")
+    d.add_argument("--backoff", type=float, default=1.0,
+                   help="seconds before the first retry, doubled each time (default: 1)")
+    d.add_argument("--timeout", type=float, default=60.0, help="socket timeout in seconds (default: 60)")
+    d.add_argument("--manifest", help="CSV to use instead of the shipped manifest")
+    d.add_argument("--dry-run", action="store_true", help="list the URLs and problems; fetch nothing")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=cmd_download)
+    return d
+
+
+def cmd_download(args) -> int:
+    """CLI handler: 0 when every file is present and verified, 1 when any failed."""
+    if args.dry_run:
+        rows = plan(args.sets, manifest=args.manifest, base_url=args.base_url)
+        bad = 0
+        for r, url, why in rows:
+            print(f"{r['file']}\t{url or 'UNAVAILABLE: ' + why}")
+            bad += bool(why)
+        print(f"{len(rows)} files, {bad} without a usable source", file=sys.stderr)
+        return 1 if bad else 0
+    summary = download(args.sets, args.out, manifest=args.manifest, base_url=args.base_url, jobs=args.jobs,
+                       retries=args.retries, backoff=args.backoff, timeout=args.timeout,
+                       progress=not args.quiet)
+    print(summary.format())
+    return 0 if summary.ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m artuv_bench.download SET... [options]`` (the same as ``artuv-bench download``)."""
+    p = argparse.ArgumentParser(prog="python -m artuv_bench.download")
+    sub = p.add_subparsers(dest="command", required=True)
+    add_parser(sub)
+    args = p.parse_args(["download", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return args.func(args)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"artuv-bench download: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

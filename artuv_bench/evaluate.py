@@ -1,0 +1,243 @@
+"""Run a method on a benchmark and write auditable, long-format results.
+
+Layout under ``--out`` (default ``results/``)::
+
+    <benchmark>/<method>/<config>/<mesh>.parquet   one row per metric (long format)
+    <benchmark>/<method>/<config>/uv/<mesh>.npz    the method's UVs, the packed UVs and the charts
+    runs/<time>-<benchmark>-<method>.json          the run record (config, versions, commit, hashes, machine)
+
+``<config>`` is a fingerprint of everything that changes numbers (method and its
+version and options, benchmark version, seam provider, packer settings), so
+results are never overwritten by a different setup; a mesh whose result exists is
+skipped unless ``force``.  Each (method, mesh) unwrap runs in its own worker
+process (:mod:`artuv_bench.worker`) with a timeout and a memory limit: a crash,
+hang, or garbage output becomes a failure row with its reason.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from . import __version__
+from .benchmarks import Benchmark, BenchmarkMesh, load_mesh
+from .config import fingerprint
+from .metrics import METRICS, MetricInfo
+from .packing import PackSettings, pack
+from .store import write_json, write_table
+
+RESULT_SCHEMA = pa.schema([
+    ("method", pa.string()), ("method_version", pa.string()), ("benchmark", pa.string()),
+    ("benchmark_version", pa.string()), ("mesh", pa.string()), ("metric", pa.string()),
+    ("value", pa.float64()), ("status", pa.string()), ("reason", pa.string()), ("detail", pa.string()),
+    ("seam_provider", pa.string()), ("packer", pa.string()), ("config", pa.string()),
+])
+
+#: metrics measured by the evaluation itself (beside :data:`METRICS`)
+RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
+    MetricInfo("runtime_s", False, "s", "wall time of the method's unwrap call (seams excluded)", "run"),
+    MetricInfo("seam_seconds", False, "s", "wall time of the seam provider (full protocol, seam-needing methods)", "run"),
+    MetricInfo("peak_memory_mb", False, "MB", "peak resident memory of the worker process", "run"),
+    MetricInfo("pack_seconds", False, "s", "wall time of the common packer", "run"),
+    MetricInfo("metrics_seconds", False, "s", "wall time of computing the metrics", "run"),
+    MetricInfo("utilization_as_returned", True, "%", "utilization of the UVs as the method returned them", "packing"),
+    MetricInfo("ssim_artist", True, "", "proxy: mean over charts of the SSIM between the aligned silhouette of "
+               "the method's chart and the artist's (given-seams protocol)", "neatness"),
+    MetricInfo("l1_artist", False, "", "proxy: mean over charts of the aligned L1 to the artist UV", "neatness"),
+]}
+ALL_METRICS = {**METRICS, **RUN_METRICS}
+#: metrics read on the packed layout; the rest on the layout as returned
+PACKED = ("distortion", "utilization")
+
+
+@dataclass
+class EvalConfig:
+    method: str
+    benchmark: Benchmark
+    data_root: Path | None
+    out: Path = Path("results")
+    jobs: int = 1
+    timeout: float = 600.0
+    memory_mb: int = 16000
+    seams: str = ""
+    pack: PackSettings | None = None
+    options: dict | None = None
+    force: bool = False
+
+    def key(self, method_version: str) -> dict:
+        pk = self.pack or PackSettings(packer=self.benchmark.packer)
+        return {"method": self.method, "method_version": method_version, "options": self.options or {},
+                "benchmark": self.benchmark.name, "benchmark_version": self.benchmark.version,
+                "protocol": self.benchmark.protocol, "seams": self.seams, "pack": pk.as_dict()}
+
+
+def _run_worker(task: dict, timeout: float) -> dict:
+    tpath = Path(task["out"]).with_suffix(".task.json")
+    tpath.write_text(json.dumps(task))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parent.parent),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-m", "artuv_bench.worker", str(tpath)], cwd=Path(task["out"]).parent,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=env)
+    try:
+        _out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        return {"ok": False, "reason": "timeout", "detail": f"killed after {timeout:g} s"}
+    rpath = Path(task["out"]).with_suffix(".json")
+    if proc.returncode != 0 or not rpath.is_file():
+        sig = -proc.returncode if proc.returncode and proc.returncode < 0 else 0
+        what = f"killed by signal {signal.Signals(sig).name}" if sig else f"exit code {proc.returncode}"
+        tail = err.decode(errors="replace").strip().splitlines()[-3:]
+        reason = "memory_limit" if b"MemoryError" in err else "crashed"
+        return {"ok": False, "reason": reason, "detail": f"{what}: {' | '.join(tail)}"[:500]}
+    return json.loads(rpath.read_text())
+
+
+def artist_similarity(artist, method_mesh, charts: np.ndarray) -> tuple[float, float]:
+    """Mean over charts (3+ faces) of SSIM and aligned L1 between the method's and the artist's chart UVs."""
+    from .curate.score import ssim_score
+    from .methods.charts import split_charts
+
+    ssims, l1s = [], []
+    for ch in split_charts(artist, charts):
+        if len(ch.faces) < 3:
+            continue
+        # per chart vertex: the UV of its first corner, in both layouts
+        corners = np.zeros(len(ch.V), dtype=np.int64)
+        flat_local = ch.F.reshape(-1)
+        corners[flat_local] = np.arange(len(flat_local))
+        fa = artist.FUV[ch.faces].reshape(-1)[corners]
+        fm = method_mesh.FUV[ch.faces].reshape(-1)[corners]
+        s = ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128)
+        ssims.append(s["ssim"])
+        l1s.append(s["l1_aligned"])
+    return (float(np.mean(ssims)) if ssims else float("nan"), float(np.mean(l1s)) if l1s else float("nan"))
+
+
+def measure(mesh, raw, packed, charts: np.ndarray | None, artist=None) -> dict[str, float]:
+    from .metrics import compute_metrics
+
+    values = compute_metrics(raw, names=[n for n in METRICS if n not in PACKED])
+    values["utilization_as_returned"] = compute_metrics(raw, names=["utilization"])["utilization"]
+    values.update(compute_metrics(packed, names=list(PACKED)))
+    if artist is not None and charts is not None and len(charts):
+        values["ssim_artist"], values["l1_artist"] = artist_similarity(artist, raw, charts)
+    return values
+
+
+def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path) -> tuple[str, list[dict]]:
+    """Unwrap one mesh in a worker, pack, measure; returns (status, rows) and writes them."""
+    from .mesh import Mesh
+
+    pk = cfg.pack or PackSettings(packer=cfg.benchmark.packer)
+    key = fingerprint(cfg.key(method_info.version))
+    base = {"method": cfg.method, "method_version": method_info.version, "benchmark": cfg.benchmark.name,
+            "benchmark_version": cfg.benchmark.version, "mesh": bm.name, "packer": pk.packer, "config": key}
+    (folder / "uv").mkdir(parents=True, exist_ok=True)
+    path = cfg.benchmark.path(bm, cfg.data_root)
+    with tempfile.TemporaryDirectory(prefix="artuv-eval-") as tmp:
+        task = {"mesh_path": str(path), "method": cfg.method, "options": cfg.options or {},
+                "protocol": cfg.benchmark.protocol, "seams": cfg.seams, "memory_mb": cfg.memory_mb,
+                "out": str(Path(tmp) / "result.npz")}
+        res = _run_worker(task, cfg.timeout)
+        arrays = dict(np.load(task["out"])) if res.get("ok") else {}
+    if not res.get("ok"):
+        rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": res["reason"],
+                 "detail": res.get("detail", ""), "seam_provider": cfg.seams}]
+        write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
+        return "failed", rows
+    mesh = load_mesh(path)
+    raw = Mesh(mesh.V, mesh.F, arrays["UV"], arrays["FUV"], name=bm.name)
+    charts = arrays["charts"]
+    try:
+        packed, pack_s = pack(raw, pk)
+    except Exception as exc:  # a layout the packer cannot take is the method's failure to report
+        rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": "pack_failed",
+                 "detail": f"{type(exc).__name__}: {exc}"[:300], "seam_provider": res["seam_provider"]}]
+        write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
+        return "failed", rows
+    t0 = time.perf_counter()
+    values = measure(mesh, raw, packed, charts if cfg.benchmark.protocol == "given_seams" else None,
+                     artist=mesh if mesh.has_uv and cfg.benchmark.protocol == "given_seams" else None)
+    values["metrics_seconds"] = time.perf_counter() - t0
+    values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"],
+                  pack_seconds=pack_s)
+    np.savez_compressed(folder / "uv" / f"{bm.name}.npz", UV=raw.UV, FUV=raw.FUV, UV_packed=packed.UV,
+                        FUV_packed=packed.FUV, charts=charts)
+    rows = [{**base, "metric": k, "value": float(v), "status": "ok", "reason": "", "detail": "",
+             "seam_provider": res["seam_provider"]} for k, v in values.items()]
+    write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
+    return "ok", rows
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                              text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+    out = {"artuv-bench": __version__, "python": platform.python_version()}
+    for pkg in ("bpy", "numpy", "xatlas", "libigl", "pymeshlab", "trimesh", "shapely", "scikit-image"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = ""
+    return out
+
+
+def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
+    """Evaluate ``cfg.method`` on every mesh of ``cfg.benchmark``; returns the run record."""
+    from tqdm import tqdm
+
+    from .methods import BUILTIN, get_method
+
+    problems = cfg.benchmark.validate(cfg.data_root)
+    if problems:
+        hint = "run `artuv-bench download fam` / `download base-meshes`, or set ARTUV_BENCH_DATA"
+        raise FileNotFoundError("benchmark files are missing or changed:\n  " + "\n  ".join(problems[:10]) +
+                                f"\n({hint})")
+    info = BUILTIN[cfg.method] if cfg.method in BUILTIN else get_method(cfg.method, **(cfg.options or {})).info
+    if cfg.method == "cmd" and not (cfg.options or {}).get("cmd"):
+        raise ValueError("--method cmd needs --cmd \"tool {input} {output}\"")
+    key = fingerprint(cfg.key(info.version))
+    folder = Path(cfg.out) / cfg.benchmark.name / cfg.method / key
+    todo = [m for m in cfg.benchmark.meshes if cfg.force or not (folder / f"{m.name}.parquet").is_file()]
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    t0 = time.perf_counter()
+    counts = {"ok": 0, "failed": 0, "skipped": len(cfg.benchmark.meshes) - len(todo)}
+    bar = tqdm(total=len(todo), desc=f"{cfg.method} on {cfg.benchmark.name}", unit="mesh", disable=not progress)
+    with ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as pool:
+        for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, folder), todo):
+            counts[status] += 1
+            bar.update(1)
+    bar.close()
+    pk = cfg.pack or PackSettings(packer=cfg.benchmark.packer)
+    record = {
+        "started": started, "seconds": time.perf_counter() - t0, "method": info.as_dict(),
+        "benchmark": cfg.benchmark.summary(), "config": cfg.key(info.version), "config_fingerprint": key,
+        "results": str(folder), "counts": counts, "packer": pk.as_dict(), "timeout_s": cfg.timeout,
+        "memory_mb": cfg.memory_mb, "jobs": cfg.jobs, "versions": _versions(), "git_commit": _git_commit(),
+        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                    "cpus": os.cpu_count()},
+        "command": " ".join(sys.argv) if sys.argv and "artuv-bench" in sys.argv[0] else "",
+    }
+    runs = Path(cfg.out) / "runs"
+    write_json(runs / f"{started.replace(':', '')}-{cfg.benchmark.name}-{cfg.method}-{key}.json", record)
+    write_json(folder / "run.json", record)
+    return record
