@@ -3,7 +3,7 @@
 Layout under ``--out`` (default ``results/``)::
 
     <benchmark>/<method>/<config>/<mesh>.parquet   one row per metric (long format)
-    <benchmark>/<method>/<config>/uv/<mesh>.npz    the method's UVs, the packed UVs and the charts
+    <benchmark>/<method>/<config>/_uv/<mesh>.npz   the method's UVs, the packed UVs and the seams it was given
     runs/<time>-<benchmark>-<method>.json          the run record (config, versions, commit, hashes, machine)
 
 ``<config>`` is a fingerprint of everything that changes numbers (method and its
@@ -105,13 +105,13 @@ def _run_worker(task: dict, timeout: float) -> dict:
     return json.loads(rpath.read_text())
 
 
-def artist_similarity(artist, method_mesh, charts: np.ndarray) -> tuple[float, float]:
+def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, float]:
     """Mean over charts (3+ faces) of SSIM and aligned L1 between the method's and the artist's chart UVs."""
     from .curate.score import ssim_score
     from .methods.charts import split_charts
 
     ssims, l1s = [], []
-    for ch in split_charts(artist, charts):
+    for ch in split_charts(artist, seams):
         if len(ch.faces) < 3:
             continue
         # per chart vertex: the UV of its first corner, in both layouts
@@ -126,14 +126,14 @@ def artist_similarity(artist, method_mesh, charts: np.ndarray) -> tuple[float, f
     return (float(np.mean(ssims)) if ssims else float("nan"), float(np.mean(l1s)) if l1s else float("nan"))
 
 
-def measure(mesh, raw, packed, charts: np.ndarray | None, artist=None) -> dict[str, float]:
+def measure(mesh, raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
     from .metrics import compute_metrics
 
     values = compute_metrics(raw, names=[n for n in METRICS if n not in PACKED])
     values["utilization_as_returned"] = compute_metrics(raw, names=["utilization"])["utilization"]
     values.update(compute_metrics(packed, names=list(PACKED)))
-    if artist is not None and charts is not None and len(charts):
-        values["ssim_artist"], values["l1_artist"] = artist_similarity(artist, raw, charts)
+    if artist is not None and seams is not None:
+        values["ssim_artist"], values["l1_artist"] = artist_similarity(artist, raw, seams)
     return values
 
 
@@ -145,7 +145,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path)
     key = fingerprint(cfg.key(method_info.version))
     base = {"method": cfg.method, "method_version": method_info.version, "benchmark": cfg.benchmark.name,
             "benchmark_version": cfg.benchmark.version, "mesh": bm.name, "packer": pk.packer, "config": key}
-    (folder / "uv").mkdir(parents=True, exist_ok=True)
+    (folder / "_uv").mkdir(parents=True, exist_ok=True)
     path = cfg.benchmark.path(bm, cfg.data_root)
     with tempfile.TemporaryDirectory(prefix="artuv-eval-") as tmp:
         task = {"mesh_path": str(path), "method": cfg.method, "options": cfg.options or {},
@@ -160,7 +160,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path)
         return "failed", rows
     mesh = load_mesh(path)
     raw = Mesh(mesh.V, mesh.F, arrays["UV"], arrays["FUV"], name=bm.name)
-    charts = arrays["charts"]
+    seams = arrays["seams"]
     try:
         packed, pack_s = pack(raw, pk)
     except Exception as exc:  # a layout the packer cannot take is the method's failure to report
@@ -169,13 +169,13 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path)
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
     t0 = time.perf_counter()
-    values = measure(mesh, raw, packed, charts if cfg.benchmark.protocol == "given_seams" else None,
+    values = measure(mesh, raw, packed, seams if cfg.benchmark.protocol == "given_seams" else None,
                      artist=mesh if mesh.has_uv and cfg.benchmark.protocol == "given_seams" else None)
     values["metrics_seconds"] = time.perf_counter() - t0
     values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"],
                   pack_seconds=pack_s)
-    np.savez_compressed(folder / "uv" / f"{bm.name}.npz", UV=raw.UV, FUV=raw.FUV, UV_packed=packed.UV,
-                        FUV_packed=packed.FUV, charts=charts)
+    np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", UV=raw.UV, FUV=raw.FUV, UV_packed=packed.UV,
+                        FUV_packed=packed.FUV, seams=seams)
     rows = [{**base, "metric": k, "value": float(v), "status": "ok", "reason": "", "detail": "",
              "seam_provider": res["seam_provider"]} for k, v in values.items()]
     write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
@@ -239,5 +239,5 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
     }
     runs = Path(cfg.out) / "runs"
     write_json(runs / f"{started.replace(':', '')}-{cfg.benchmark.name}-{cfg.method}-{key}.json", record)
-    write_json(folder / "run.json", record)
+    write_json(folder / "_run.json", record)
     return record

@@ -54,7 +54,8 @@ def run_task(task: dict) -> dict:
         raise MethodError("bad_output", "UV indices out of range")
     if not np.isfinite(UV).all():
         raise MethodError("nan_uv", f"{int((~np.isfinite(UV)).any(axis=1).sum())} UVs are NaN or Inf")
-    np.savez_compressed(task["out"], UV=UV, FUV=FUV, charts=labels if labels is not None else np.zeros(0, np.int64))
+    np.savez_compressed(task["out"], UV=UV, FUV=FUV,
+                        seams=labels if labels is not None else np.zeros((0, 2), np.int64))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {"ok": True, "seconds": seconds, "cpu_seconds": cpu, "seam_seconds": seam_seconds,
             "seam_provider": provider, "peak_memory_mb": peak,

@@ -2,9 +2,10 @@
 
 A method is any object with ``info: MethodInfo`` and
 ``unwrap(mesh: Mesh, seams: np.ndarray | None = None) -> Mesh``: it returns the
-mesh with corner UVs (``UV``, ``FUV``).  ``seams`` is a per-face chart label
-``(m,) int64`` (the mesh "cut along the seams"); methods with
-``needs_seams=True`` parameterize each chart, full methods ignore it.
+mesh with corner UVs (``UV``, ``FUV``).  ``seams`` are mesh edges, ``(s, 2) int64``
+pairs of welded vertex ids (see :mod:`.charts`): the mesh "cut along the seams".
+Methods with ``needs_seams=True`` parameterize each chart of the cut mesh; full
+methods ignore seams.
 
 Built-ins are listed in :data:`BUILTIN` (name -> "module:factory" plus metadata)
 and imported only when used; third-party methods arrive through the entry-point

@@ -2,7 +2,7 @@
 Angle Based, Conformal and Minimum Stretch solvers (given seams).
 
 The whole mesh becomes one Blender mesh on welded positions; chart boundaries
-(faces with different chart labels) are marked as seams; Blender unwraps and packs
+(the given seam edges) are marked as seams; Blender unwraps and packs
 its charts into the unit square; corner UVs are read back per loop.
 """
 from __future__ import annotations
@@ -15,19 +15,10 @@ from ..loaders import weld
 from ..mesh import Mesh
 from ..unwrap.blender import _bpy, _holder, build_mesh
 from . import BUILTIN, MethodError
+from .charts import edge_keys
 
 
-def seam_edges(Fw: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """``(s, 2)`` sorted welded-vertex pairs of edges between faces of different charts."""
-    e = np.sort(Fw[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    lab = np.repeat(labels, 3)
-    order = np.lexsort((lab, e[:, 1], e[:, 0]))
-    e, lab = e[order], lab[order]
-    same = np.all(e[1:] == e[:-1], axis=1) & (lab[1:] != lab[:-1])
-    return np.unique(e[1:][same], axis=0)
-
-
-def _run(mesh: Mesh, labels: np.ndarray | None, op: str, **kw) -> Mesh:
+def _run(mesh: Mesh, seams: np.ndarray | None, op: str, **kw) -> Mesh:
     bpy = _bpy()
     index, welded = weld(mesh.V)
     Fw = index[mesh.F]
@@ -37,14 +28,10 @@ def _run(mesh: Mesh, labels: np.ndarray | None, op: str, **kw) -> Mesh:
     try:
         if len(me.polygons) != len(Fw):
             raise MethodError("blender_mesh_invalid", "Blender changed the face count")
-        if labels is not None:
+        if seams is not None:
             ev = np.zeros(2 * len(me.edges), dtype=np.int32)
             me.edges.foreach_get("vertices", ev)
-            ev = np.sort(ev.reshape(-1, 2), axis=1)
-            seams = seam_edges(Fw, labels)
-            key = ev[:, 0].astype(np.int64) * len(welded) + ev[:, 1]
-            skey = seams[:, 0].astype(np.int64) * len(welded) + seams[:, 1]
-            me.edges.foreach_set("use_seam", np.isin(key, skey))
+            me.edges.foreach_set("use_seam", np.isin(edge_keys(ev, len(welded)), edge_keys(seams, len(welded))))
         me.uv_layers.new(name="UVMap")
         ob.data = me
         bpy.ops.object.mode_set(mode="EDIT")
@@ -86,7 +73,7 @@ class _SeamedBlender:
         kw = dict(margin=0.001, fill_holes=self.fill_holes, correct_aspect=False)
         if self.solver == "MINIMUM_STRETCH":
             kw["iterations"] = self.iterations
-        return _run(mesh, np.asarray(seams), self.solver, **kw)
+        return _run(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2), self.solver, **kw)
 
 
 class AngleBased(_SeamedBlender):

@@ -1,11 +1,21 @@
-"""Charts (the mesh cut along seams) and reassembling per-chart UVs into corner UVs."""
+"""Seams, cutting a mesh along them, and reassembling per-chart UVs into corner UVs.
+
+Seams are mesh edges given as ``(s, 2) int64`` pairs of *welded* vertex ids
+(positions welded exactly, :func:`artuv_bench.loaders.weld`).  Cutting splits
+every vertex into one copy per fan of faces that stay connected across non-seam
+edges, so a seam path that runs inside a chart (a cylinder's cut line) becomes
+boundary, as in the artist's UV layout.  Charts are the connected components of
+the cut mesh.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
-from ..islands import face_island_labels, topology
+from ..islands import topology
 from ..loaders import weld
 from ..mesh import Mesh
 
@@ -13,7 +23,7 @@ from ..mesh import Mesh
 @dataclass
 class Chart:
     faces: np.ndarray    # (k,) face ids in the mesh
-    verts: np.ndarray    # (n,) welded vertex ids used by the chart
+    verts: np.ndarray    # (n,) welded vertex ids of the chart's (cut) vertices
     V: np.ndarray        # (n, 3)
     F: np.ndarray        # (k, 3) local indices
 
@@ -23,22 +33,86 @@ class Chart:
         return t["boundary_loops"] == 1 and t["euler"] == 1 and t["nonmanifold_edges"] == 0
 
 
-def uv_charts(mesh: Mesh, uv_tol: float = 1e-6) -> np.ndarray:
-    """``(m,)`` chart label per face: the mesh's UV islands (its seams as given)."""
-    return face_island_labels(weld(mesh.V)[0][mesh.F], mesh.corner_uv, uv_tol)
+def _half_edges(Fw: np.ndarray):
+    a = Fw[:, [0, 1, 2]].reshape(-1)
+    b = Fw[:, [1, 2, 0]].reshape(-1)
+    return a, b
 
 
-def split_charts(mesh: Mesh, labels: np.ndarray) -> list[Chart]:
-    """One chart per label, on welded positions (a chart's vertices are shared inside it only)."""
+def edge_keys(pairs: np.ndarray, n: int) -> np.ndarray:
+    p = np.sort(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), axis=1)
+    return p[:, 0] * n + p[:, 1]
+
+
+def uv_seams(mesh: Mesh, uv_tol: float = 1e-6) -> np.ndarray:
+    """Welded edges where the two faces on them disagree in UV (at either end): the artist's seams."""
     index, welded = weld(mesh.V)
     Fw = index[mesh.F]
+    q = mesh.corner_uv if uv_tol <= 0 else np.round(mesh.corner_uv / uv_tol)
+    a, b = _half_edges(Fw)
+    ua, ub = q[:, [0, 1, 2]].reshape(-1, 2), q[:, [1, 2, 0]].reshape(-1, 2)
+    swap = a > b
+    lo, hi = np.where(swap, b, a), np.where(swap, a, b)
+    ulo, uhi = np.where(swap[:, None], ub, ua), np.where(swap[:, None], ua, ub)
+    key = lo * len(welded) + hi
+    order = np.lexsort((uhi[:, 1], uhi[:, 0], ulo[:, 1], ulo[:, 0], key))
+    key, ulo, uhi = key[order], ulo[order], uhi[order]
+    same_edge = key[1:] == key[:-1]
+    differ = np.any(ulo[1:] != ulo[:-1], axis=1) | np.any(uhi[1:] != uhi[:-1], axis=1)
+    seam_keys = np.unique(key[1:][same_edge & differ])
+    return np.column_stack([seam_keys // len(welded), seam_keys % len(welded)])
+
+
+def cut(Fw: np.ndarray, n_vertices: int, seams: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cut ``Fw (m,3)`` (welded ids) along ``seams``.
+
+    Returns ``(Fc (m,3), vert_of (k,), labels (m,))``: cut faces indexing new
+    vertices, the welded vertex of each new vertex, and each face's chart.
+    """
+    m = len(Fw)
+    a, b = _half_edges(Fw)
+    face = np.repeat(np.arange(m), 3)
+    corner_a = np.arange(3 * m)                      # corner of a in its face
+    corner_b = face * 3 + (np.arange(3 * m) % 3 + 1) % 3
+    key = np.minimum(a, b) * n_vertices + np.maximum(a, b)
+    is_seam = np.isin(key, edge_keys(seams, n_vertices)) if len(seams) else np.zeros(3 * m, bool)
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    # consecutive half-edges on the same undirected edge, not a seam: join their faces and corners
+    nxt = np.flatnonzero((k[1:] == k[:-1]) & ~is_seam[order][1:])
+    i, j = order[nxt], order[nxt + 1]
+    # match endpoints: corner of vertex a[i] in face j is corner_a[j] if a[j] == a[i] else corner_b[j]
+    ci_a, ci_b = corner_a[i], corner_b[i]
+    cj_a = np.where(a[j] == a[i], corner_a[j], corner_b[j])
+    cj_b = np.where(a[j] == a[i], corner_b[j], corner_a[j])
+    rows = np.concatenate([ci_a, ci_b])
+    cols = np.concatenate([cj_a, cj_b])
+    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
+    _, comp = connected_components(g, directed=False)
+    # same welded vertex is required too (corners of different vertices are never joined above)
+    _, first, new_id = np.unique(comp, return_index=True, return_inverse=True)
+    vert_of = Fw.reshape(-1)[first]
+    fg = coo_matrix((np.ones(len(i)), (face[i], face[j])), shape=(m, m))
+    _, labels = connected_components(fg, directed=False)
+    return new_id.reshape(m, 3).astype(np.int64), vert_of.astype(np.int64), labels.astype(np.int64)
+
+
+def split_charts(mesh: Mesh, seams: np.ndarray) -> list[Chart]:
+    """The charts of ``mesh`` cut along ``seams``, each with its own compact vertices."""
+    index, welded = weld(mesh.V)
+    Fc, vert_of, labels = cut(index[mesh.F], len(welded), seams)
     order = np.argsort(labels, kind="stable")
     bounds = np.flatnonzero(np.diff(labels[order])) + 1
     out = []
     for faces in np.split(order, bounds):
-        verts, local = np.unique(Fw[faces], return_inverse=True)
-        out.append(Chart(faces, verts, welded[verts], local.reshape(-1, 3)))
+        used, local = np.unique(Fc[faces], return_inverse=True)
+        out.append(Chart(faces, vert_of[used], welded[vert_of[used]], local.reshape(-1, 3)))
     return out
+
+
+def chart_labels(mesh: Mesh, seams: np.ndarray) -> np.ndarray:
+    index, welded = weld(mesh.V)
+    return cut(index[mesh.F], len(welded), seams)[2]
 
 
 def assemble(mesh: Mesh, charts: list[Chart], uvs: list[np.ndarray]) -> Mesh:
@@ -53,8 +127,7 @@ def assemble(mesh: Mesh, charts: list[Chart], uvs: list[np.ndarray]) -> Mesh:
 
 
 def layout_rows(uvs: list[np.ndarray], gap: float = 0.02) -> list[np.ndarray]:
-    """Place charts side by side (normalised to unit height) so they do not overlap; the common
-    packer repacks them later, this only keeps a method's raw output free of chart overlap."""
+    """Place charts side by side so they do not overlap; the common packer repacks them later."""
     out, x = [], 0.0
     for uv in uvs:
         lo = uv.min(axis=0)

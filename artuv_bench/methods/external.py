@@ -1,8 +1,9 @@
 """An external command as a method: ``--method cmd --cmd "tool {input} {output}"``.
 
-The mesh goes out as OBJ (``v`` and ``f`` lines; with given seams, also the
-chart of every face as ``g chart_N`` groups) and must come back as OBJ with
-``vt`` lines and ``f v/vt`` faces, the same faces in the same order.  The reader
+The mesh goes out as OBJ (``v`` and ``f`` lines; with given seams, the mesh cut
+along them: vertices on seams are duplicated, one ``g chart_N`` group per chart)
+and must come back as OBJ with ``vt`` lines and ``f v/vt`` faces, the same faces
+in the same order.  The reader
 is our own, a few lines long: trimesh's OBJ loader re-indexes vertices, and the
 exchange must keep face order.
 """
@@ -20,13 +21,20 @@ from . import BUILTIN, MethodError
 
 
 def write_obj(path: Path, mesh: Mesh, seams: np.ndarray | None = None) -> None:
-    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.V]
-    F = mesh.F + 1
+    V, F = mesh.V, mesh.F
+    if seams is not None:
+        from ..loaders import weld
+        from .charts import cut
+        index, welded = weld(mesh.V)
+        F, vert_of, labels = cut(index[mesh.F], len(welded), np.asarray(seams).reshape(-1, 2))
+        V = welded[vert_of]
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in V]
+    F = F + 1
     if seams is None:
         lines += [f"f {a} {b} {c}" for a, b, c in F]
     else:
         current = None
-        for lab, (a, b, c) in zip(seams, F):
+        for lab, (a, b, c) in zip(labels, F):
             if lab != current:
                 lines.append(f"g chart_{int(lab)}")
                 current = lab
@@ -88,7 +96,7 @@ class ExternalCommand:
             V, F, UV, FUV = read_obj_uv(dst)
         if len(F) != len(mesh.F):
             raise MethodError("bad_output", f"{len(F)} faces returned for {len(mesh.F)}")
-        if len(V) == len(mesh.V) and not np.allclose(V[F], mesh.V[mesh.F], atol=1e-5):
+        if len(V) and F.max(initial=-1) < len(V) and not np.allclose(V[F], mesh.V[mesh.F], atol=1e-5):
             raise MethodError("bad_output", "returned faces differ from the input faces")
         if len(UV) == 0 or FUV.max(initial=-1) >= len(UV) or FUV.min(initial=0) < 0:
             raise MethodError("bad_output", "UV indices out of range")

@@ -62,7 +62,7 @@ class _PerChart:
     def unwrap(self, mesh: Mesh, seams: np.ndarray | None = None) -> Mesh:
         if seams is None:
             raise MethodError("needs_seams", f"{self.info.name} parameterizes given charts; pass seams")
-        charts = split_charts(mesh, np.asarray(seams))
+        charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
         uvs = [_unit_scale(self._chart(ch), ch) for ch in charts]
         return assemble(mesh, charts, layout_rows(uvs))
 

@@ -1,0 +1,92 @@
+"""Flipped faces and overlapped UV area.
+
+Two different things are called "overlap":
+
+* ArtUV's "Overlap %" counts faces with a flipped UV normal: :func:`flipped_pct`
+  (relative to the chart's dominant winding, so a mirrored chart is not flipped)
+  and :func:`flipped_pct_raw` (``det J < 0``, mirrored charts included);
+* a true overlap measure is UV area covered more than once: :func:`overlap_pct`
+  and :func:`overlap_pct_within`, exact from pairwise triangle intersections
+  (:func:`artuv_bench.overlap.overlapping_pairs`).  It is the *sum over pairs*:
+  a region covered by ``k`` triangles counts ``k (k - 1) / 2`` times, so the value
+  can exceed 100 for a badly folded layout; for layouts with at most double
+  coverage it is exactly the doubly covered area.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import signed_areas_2d
+from . import OVERLAP_REL_TOL
+
+Pairs = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def flipped_faces(det: np.ndarray, area: np.ndarray, valid: np.ndarray, degenerate: np.ndarray,
+                  labels: np.ndarray) -> np.ndarray:
+    """``(m,) bool``: valid faces whose UV winding is opposite to their chart's dominant winding.
+
+    ``det : (m,)`` det J, ``area : (m,)`` 3D areas, ``degenerate : (m,) bool``
+    UV-degenerate faces (never flipped), ``labels : (m,) int`` charts.  A chart's
+    dominant winding is the sign of its total signed UV area ``sum det_f A_f``
+    (counter-clockwise when zero).
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    live = valid & ~degenerate
+    if not live.any():
+        return np.zeros(len(det), dtype=bool)
+    signed = np.where(live, det * area, 0.0)
+    dominant = np.sign(np.bincount(labels, signed, minlength=int(labels.max()) + 1))
+    dominant[dominant == 0] = 1.0
+    return live & (signed * dominant[labels] < 0)
+
+
+def flipped_pct(det, area, valid, degenerate, labels) -> float:
+    """% of valid faces in :func:`flipped_faces` (NaN without valid faces)."""
+    n = int(valid.sum())
+    return 100.0 * flipped_faces(det, area, valid, degenerate, labels).sum() / n if n else float("nan")
+
+
+def flipped_pct_raw(det: np.ndarray, valid: np.ndarray, degenerate: np.ndarray) -> float:
+    """% of valid, non-UV-degenerate faces with ``det J < 0`` among valid faces (mirrored charts count)."""
+    n = int(valid.sum())
+    return 100.0 * (valid & ~degenerate & (det < 0)).sum() / n if n else float("nan")
+
+
+def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL) -> Pairs:
+    """Overlapping UV triangle pairs ``(i, j, area)`` of ``UV : (k, 2)``, ``F : (m, 3)`` (face ids into ``F``).
+
+    :func:`artuv_bench.overlap.overlapping_pairs` on the faces with finite UVs.
+    """
+    from ..overlap import overlapping_pairs
+
+    ok = np.flatnonzero(np.isfinite(UV[F]).all(axis=(1, 2)))
+    i, j, a = overlapping_pairs(UV, F[ok], rel_tol)
+    return ok[i], ok[j], a
+
+
+def _total_uv_area(UV, F) -> float:
+    s = np.abs(signed_areas_2d(UV, F))
+    return float(s[np.isfinite(s)].sum())
+
+
+def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> float:
+    """Sum of pairwise UV intersection areas / total UV area x 100 (module docstring).
+
+    ``pairs`` from :func:`uv_overlap_pairs`, computed when not given.
+    """
+    total = _total_uv_area(UV, F)
+    if not total > 0:
+        return float("nan")
+    i, j, a = uv_overlap_pairs(UV, F) if pairs is None else pairs
+    return 100.0 * float(a.sum()) / total
+
+
+def overlap_pct_within(UV: np.ndarray, F: np.ndarray, labels: np.ndarray, pairs: Pairs | None = None) -> float:
+    """As :func:`overlap_pct`, counting only pairs of faces in the same island (``labels : (m,)``)."""
+    total = _total_uv_area(UV, F)
+    if not total > 0:
+        return float("nan")
+    i, j, a = uv_overlap_pairs(UV, F) if pairs is None else pairs
+    labels = np.asarray(labels)
+    return 100.0 * float(a[labels[i] == labels[j]].sum()) / total

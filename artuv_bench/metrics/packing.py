@@ -1,0 +1,67 @@
+"""UV utilization of the unit square.
+
+Definition: ``utilization = 100 * area([0, 1]^2 ∩ ⋃_f T_f)``, the area of the union
+of the UV triangles clipped to the unit square (whose area is 1).  Area outside
+the square does not count; area covered more than once counts once.  That is
+"UV area inside the square minus multiply covered area", exactly, for any
+number of layers.
+
+Computed exactly: triangles that overlap no other contribute their clipped area
+(their interiors are disjoint from all others); the triangles in overlapping
+pairs are clipped and united with shapely.  Faces with non-finite UVs are
+ignored.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import signed_areas_2d
+
+
+def clipped_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``(m,) float64``: area of each UV triangle inside ``[0, 1]^2`` (0 for non-finite faces).
+
+    Triangles inside the square keep their area, triangles outside score 0, and
+    only the ones crossing its border are clipped (shapely, exact up to float
+    rounding).
+    """
+    import shapely
+
+    T = UV[F]
+    area = np.abs(signed_areas_2d(UV, F))
+    finite = np.isfinite(T).all(axis=(1, 2))
+    lo, hi = T.min(axis=1), T.max(axis=1)
+    inside = finite & (lo >= 0).all(axis=1) & (hi <= 1).all(axis=1)
+    outside = ~finite | (hi <= 0).any(axis=1) | (lo >= 1).any(axis=1)
+    out = np.where(inside, area, 0.0)
+    cross = np.flatnonzero(~inside & ~outside & (area > 0))
+    if len(cross):
+        box = shapely.box(0.0, 0.0, 1.0, 1.0)
+        out[cross] = shapely.area(shapely.intersection(shapely.polygons(T[cross]), box))
+    return out
+
+
+def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None) -> float:
+    """``100 * area([0, 1]^2 ∩ union of UV triangles)`` (module docstring), in %.
+
+    ``UV : (k, 2)``, ``F : (m, 3)``; ``pairs`` from
+    :func:`.overlap_metrics.uv_overlap_pairs`, computed when not given.  NaN for
+    no faces.
+    """
+    import shapely
+
+    from .overlap_metrics import uv_overlap_pairs
+
+    if len(F) == 0:
+        return float("nan")
+    clipped = clipped_areas(UV, F)
+    i, j, _ = uv_overlap_pairs(UV, F) if pairs is None else pairs
+    involved = np.zeros(len(F), dtype=bool)
+    involved[i] = involved[j] = True
+    total = float(clipped[~involved].sum())
+    keep = np.flatnonzero(involved & (clipped > 0))
+    if len(keep):
+        box = shapely.box(0.0, 0.0, 1.0, 1.0)
+        union = shapely.union_all(shapely.polygons(UV[F[keep]]))
+        total += float(shapely.area(shapely.intersection(union, box)))
+    return 100.0 * total

@@ -1,0 +1,116 @@
+"""Evaluation end to end on a custom benchmark built in code: results, skipping, containment."""
+import json
+import sys
+import textwrap
+
+import pandas as pd
+import pytest
+
+from artuv_bench.benchmarks import custom
+from artuv_bench.evaluate import ALL_METRICS, EvalConfig, evaluate
+from artuv_bench.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.writers import save
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bench")
+    save(cylinder_three_islands(16), root / "cyl.obj")
+    save(bent_strip(), root / "strip.glb")
+    return root
+
+
+def run(folder, out, method, protocol="full", **kw):
+    cfg = EvalConfig(method, custom(folder, protocol=protocol), None, out=out, timeout=kw.pop("timeout", 120), **kw)
+    rec = evaluate(cfg, progress=False)
+    return rec, pd.read_parquet(rec["results"])
+
+
+def test_results_are_long_format_with_a_run_record(folder, tmp_path):
+    rec, df = run(folder, tmp_path, "xatlas")
+    assert rec["counts"] == {"ok": 2, "failed": 0, "skipped": 0}
+    assert set(df.columns) >= {"method", "method_version", "benchmark", "benchmark_version", "mesh", "metric", "value"}
+    assert set(df.mesh) == {"cyl", "strip"} and (df.status == "ok").all()
+    assert set(df.metric) <= set(ALL_METRICS)
+    v = df.set_index(["mesh", "metric"]).value
+    assert 0 < v["cyl", "utilization"] <= 100 and v["cyl", "runtime_s"] > 0 and v["cyl", "fragments"] >= 1
+    assert v["strip", "flipped_pct"] == 0
+    assert rec["versions"]["xatlas"] and rec["benchmark"]["mesh_sha256"]["cyl"]
+    assert rec["packer"]["packer"] == "xatlas"
+    assert (tmp_path / "runs").is_dir() and len(list((tmp_path / "runs").glob("*.json"))) == 1
+    uv = list((tmp_path / "custom" / "xatlas").glob("*/_uv/cyl.npz"))
+    assert uv  # every number can be recomputed from the saved UVs
+    rec2, _ = run(folder, tmp_path, "xatlas")
+    assert rec2["counts"] == {"ok": 0, "failed": 0, "skipped": 2}
+
+
+def test_given_seams_protocol_uses_the_artist_charts(folder, tmp_path):
+    rec, df = run(folder, tmp_path, "blender-minstretch", protocol="given_seams")
+    assert rec["counts"]["ok"] == 2
+    v = df.set_index(["mesh", "metric"]).value
+    assert v["cyl", "fragments"] == 3 and set(df.seam_provider) == {"artist"}
+    assert 0 < v["cyl", "ssim_artist"] <= 1
+    _, art = run(folder, tmp_path, "artist", protocol="given_seams")
+    a = art.set_index(["mesh", "metric"]).value
+    assert a["cyl", "ssim_artist"] == pytest.approx(1.0) and a["cyl", "l1_artist"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_seam_methods_on_a_full_benchmark_take_a_declared_provider(folder, tmp_path):
+    _, df = run(folder, tmp_path, "igl-lscm")
+    assert set(df.seam_provider) == {"xatlas"}
+    _, df = run(folder, tmp_path / "b", "igl-lscm", seams="blender-smart")
+    assert set(df.seam_provider) == {"blender-smart"}
+
+
+@pytest.mark.parametrize("plugin,reason", [
+    ("tests.plugins:Crash", "crashed"), ("tests.plugins:NaNs", "nan_uv"), ("tests.plugins:Garbage", "bad_output"),
+])
+def test_misbehaving_methods_become_failure_rows(folder, tmp_path, plugin, reason):
+    rec, df = run(folder, tmp_path, plugin)
+    assert rec["counts"] == {"ok": 0, "failed": 2, "skipped": 0}
+    assert set(df.reason) == {reason} and (df.status == "failed").all()
+
+
+def test_a_hanging_method_is_killed_at_the_timeout(folder, tmp_path):
+    rec, df = run(folder, tmp_path, "tests.plugins:Hang", timeout=5)
+    assert set(df.reason) == {"timeout"} and rec["counts"]["failed"] == 2
+
+
+def test_a_memory_hog_is_stopped_by_the_limit(folder, tmp_path):
+    rec, df = run(folder, tmp_path, "tests.plugins:Hog", memory_mb=3000)
+    assert set(df.reason) == {"memory_limit"}
+
+
+def test_external_command_method(folder, tmp_path):
+    script = tmp_path / "planar.py"
+    script.write_text(textwrap.dedent("""
+        import sys
+        src, dst = sys.argv[1], sys.argv[2]
+        v, f = [], []
+        for line in open(src):
+            p = line.split()
+            if p and p[0] == "v": v.append(p[1:4])
+            if p and p[0] == "f": f.append(p[1:4])
+        with open(dst, "w") as out:
+            for x in v: out.write("v %s %s %s\\n" % tuple(x))
+            for x in v: out.write("vt %s %s\\n" % (x[0], x[2]))
+            for a, b, c in f: out.write("f %s/%s %s/%s %s/%s\\n" % (a, a, b, b, c, c))
+    """))
+    rec, df = run(folder, tmp_path, "cmd", options={"cmd": f"{sys.executable} {script} {{input}} {{output}}"})
+    assert rec["counts"]["ok"] == 2
+    bad, df2 = run(folder, tmp_path / "bad", "cmd", options={"cmd": f"{sys.executable} -c 'import sys; sys.exit(3)' {{input}} {{output}}"})
+    assert set(df2.reason) == {"cmd_failed"}
+
+
+def test_entry_point_plugins_are_found(folder, tmp_path, monkeypatch):
+    site = tmp_path / "site"
+    dist = site / "fakeunwrap-1.0.dist-info"
+    dist.mkdir(parents=True)
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: fakeunwrap\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[artuv_bench.methods]\nfake-planar = tests.plugins:Planar\n")
+    monkeypatch.syspath_prepend(str(site))
+    monkeypatch.setenv("PYTHONPATH", str(site))
+    from artuv_bench.methods import method_infos
+    assert "planar" in {m.name for m in method_infos()}
+    rec, df = run(folder, tmp_path / "ep", "fake-planar")
+    assert rec["counts"]["ok"] == 2
