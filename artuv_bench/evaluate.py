@@ -127,10 +127,12 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
 
 
 def measure(mesh, raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
+    """Metrics of one result: on the layout as returned, except :data:`PACKED` (on the packed layout)."""
     from .metrics import compute_metrics
 
-    values = compute_metrics(raw, names=[n for n in METRICS if n not in PACKED])
-    values["utilization_as_returned"] = compute_metrics(raw, names=["utilization"])["utilization"]
+    values = compute_metrics(raw, names=list(METRICS))
+    values["utilization_as_returned"] = values.pop("utilization")
+    values.pop("distortion")
     values.update(compute_metrics(packed, names=list(PACKED)))
     if artist is not None and seams is not None:
         values["ssim_artist"], values["l1_artist"] = artist_similarity(artist, raw, seams)

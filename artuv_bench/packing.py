@@ -33,8 +33,14 @@ class PackSettings:
 def pack_xatlas(mesh: Mesh, s: PackSettings) -> Mesh:
     import xatlas
 
+    from .geometry import signed_areas_2d
+
+    # xatlas's chart building has absolute tolerances: in unit-square UVs, tiny charts get merged or
+    # split and then packed on top of each other.  Work in texel-like units (total area = resolution^2).
+    area = float(np.abs(signed_areas_2d(mesh.UV, mesh.FUV)).sum())
+    scale = s.resolution / np.sqrt(area) if area > 0 else 1.0
     atlas = xatlas.Atlas()
-    atlas.add_uv_mesh(np.ascontiguousarray(mesh.UV, dtype=np.float32),
+    atlas.add_uv_mesh(np.ascontiguousarray(mesh.UV * scale, dtype=np.float32),
                       np.ascontiguousarray(mesh.FUV, dtype=np.uint32))
     po = xatlas.PackOptions()
     po.resolution = s.resolution
@@ -83,10 +89,43 @@ def pack_blender(mesh: Mesh, s: PackSettings) -> Mesh:
     return Mesh(mesh.V, mesh.F, uv, mesh.FUV.copy(), name=mesh.name)
 
 
+def counter_clockwise(mesh: Mesh) -> tuple[Mesh, int]:
+    """Mirror (negate u of) every chart whose total signed UV area is negative.
+
+    Charts here are the components of faces sharing UV vertices.  Packers raster
+    charts assuming counter-clockwise winding; a clockwise chart is invisible to
+    xatlas's packer and gets packed on top of others.  Mirroring changes no metric
+    read on the packed layout (distortion and utilization are mirror-invariant).
+    Returns the mesh and the number of charts mirrored.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from .geometry import signed_areas_2d
+
+    m, k = len(mesh.FUV), len(mesh.UV)
+    face = np.repeat(np.arange(m), 3)
+    g = coo_matrix((np.ones(3 * m), (face, m + mesh.FUV.reshape(-1))), shape=(m + k, m + k))
+    _, lab = connected_components(g, directed=False)
+    chart_of_face = lab[:m]
+    area = np.bincount(chart_of_face, weights=signed_areas_2d(mesh.UV, mesh.FUV), minlength=lab.max() + 1)
+    mirror = area < 0
+    if not mirror.any():
+        return mesh, 0
+    uv = mesh.UV.copy()
+    flip = mirror[lab[m:]]
+    uv[flip, 0] *= -1.0
+    return Mesh(mesh.V, mesh.F, uv, mesh.FUV, name=mesh.name), int(mirror.sum())
+
+
 def pack(mesh: Mesh, settings: PackSettings | None = None) -> tuple[Mesh, float]:
-    """Repack ``mesh``'s charts into the unit square; returns ``(packed, seconds)``."""
+    """Repack ``mesh``'s charts into the unit square; returns ``(packed, seconds)``.
+
+    Clockwise charts are mirrored first (:func:`counter_clockwise`).
+    """
     s = settings or PackSettings()
     t0 = time.perf_counter()
+    mesh, _ = counter_clockwise(mesh)
     if s.packer == "xatlas":
         out = pack_xatlas(mesh, s)
     elif s.packer == "blender-concave":

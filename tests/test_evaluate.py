@@ -3,6 +3,7 @@ import json
 import sys
 import textwrap
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -114,3 +115,27 @@ def test_entry_point_plugins_are_found(folder, tmp_path, monkeypatch):
     assert "planar" in {m.name for m in method_infos()}
     rec, df = run(folder, tmp_path / "ep", "fake-planar")
     assert rec["counts"]["ok"] == 2
+
+
+def test_packing_keeps_mirrored_and_tiny_charts_apart():
+    from artuv_bench.metrics import compute_metrics
+    from artuv_bench.mesh import Mesh
+    from artuv_bench.packing import PackSettings, pack
+    from artuv_bench.shapes import grid
+    P, F = grid(2)
+    charts, faces = [], []
+    for k in range(40):  # 40 tiny charts (1e-4 wide), every other one mirrored
+        uv = P * 1e-4 + [k * 2e-4, 0]
+        if k % 2:
+            uv = uv * [-1, 1] + [2 * (k * 2e-4) + 1e-4, 0]
+        charts.append(uv)
+        faces.append(F + 9 * k)
+    UV, FF = np.concatenate(charts), np.concatenate(faces)
+    V = np.c_[UV * 1e4, np.zeros(len(UV))]
+    mesh = Mesh(V, FF, UV, FF)
+    for packer in ("xatlas", "blender-concave"):
+        packed, _ = pack(mesh, PackSettings(packer=packer))
+        m = compute_metrics(packed, names=["overlap_pct", "fragments", "utilization"])
+        assert m["overlap_pct"] == 0 and m["fragments"] == 40, packer
+        assert 20 < m["utilization"] <= 100
+        assert packed.UV.min() >= -1e-9 and packed.UV.max() <= 1 + 1e-9

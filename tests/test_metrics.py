@@ -500,3 +500,24 @@ def test_given_islands_are_used():
     assert own["fragments"] == 2 and one["fragments"] == 1
     assert own["area_distortion_partuv"] == pytest.approx(1.0)
     assert one["area_distortion_partuv"] == pytest.approx((4 / 2.5 + 2.5) / 2)  # ratios 4 and 1 vs 2.5
+
+
+def test_non_finite_uvs_leave_the_face_out():
+    P, F = grid(3)
+    UV = P * [2.0, 1.0]
+    clean = metrics(flat(P, F, UV))
+    UV = np.r_[UV, [[np.nan, 0.0]]]
+    FUV = F.copy()
+    FUV[0, 0] = len(P)  # one corner of face 0 has a NaN UV
+    out = metrics(flat(P, F, UV, FUV=FUV))
+    for name in ("distortion", "conformal", "mips", "symmetric_dirichlet", "stretch_l2", "angular_partuv"):
+        assert out[name] == pytest.approx(clean[name], rel=1e-12), name
+    assert out["flipped_pct"] == 0 and out["overlap_pct"] == 0
+    assert not any(math.isnan(v) for v in out.values())
+
+
+def test_a_subset_of_metrics_equals_the_full_run():
+    mesh = cylinder_three_islands()
+    full = metrics(mesh)
+    part = compute_metrics(mesh, names=["seam_length", "mips", "rectangularity"])
+    assert part == {k: full[k] for k in part}

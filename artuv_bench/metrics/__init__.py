@@ -64,8 +64,8 @@ def _m(name: str, higher: bool, unit: str, family: str, description: str) -> tup
 METRICS: dict[str, MetricInfo] = dict([
     _m("distortion", False, "texel/mesh unit", "distortion",
        "ArtUV: sum A|s1-s2| / sum A over faces (A = 3D area), raw mesh coordinates, UV times `texels`. "
-       "The paper's numbers depend on mesh scale and the UV unit; with UVs in texel units of a ~1k "
-       "atlas this reproduces the paper's XAtlas column."),
+       "The paper's numbers depend on mesh scale and the UV unit; UVs in texel units of a ~1k atlas "
+       "is the unit meant to reproduce the paper's XAtlas column (see distortion.distortion)."),
     _m("distortion_scale_free", False, "", "distortion",
        "ArtUV distortion after scaling the mesh to unit 3D area and the UV to unit UV area."),
     _m("conformal", False, "", "distortion", "area-weighted mean of s1/s2 (>= 1; 1 = conformal)"),

@@ -55,8 +55,13 @@ def distortion(sigma1, sigma2, area, valid, texels: float = 1.0) -> float:
 
     On the mesh's raw coordinates: it goes as 1/length of the mesh and linearly in
     the UV unit (``texels``).  The paper's numbers depend on mesh scale and the UV
-    unit; with UVs in texel units of a ~1k atlas (``texels=1024``) this
-    reproduces the paper's XAtlas column.  UV-degenerate faces count (finite).
+    unit; with UVs in texel units of a ~1k atlas (``texels=1024``) this is meant to
+    reproduce the paper's XAtlas column.  Checked on the FAM meshes of the shared
+    data (xatlas 0.0.11 defaults, raw file coordinates) it does so only in order of
+    magnitude on some meshes (ogre 0.54 vs 0.66 reported, beast 0.067 vs 0.062,
+    cow 2.5 vs 1.9, bimba 19.9 vs 15.4) and not on others (planck 5.2 vs 0.14,
+    dragon 3.2 vs 0.22): the paper's mesh versions, scale and xatlas settings are
+    unknown, and no single factor fits all rows.  UV-degenerate faces count (finite).
     """
     return texels * _wmean(np.abs(sigma1 - sigma2), area, valid)
 

@@ -47,10 +47,11 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray) -> tuple[np.ndar
     uv_area = np.bincount(lab, 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]), minlength=C)
     # each chart's distinct UV points, sorted by chart (shapely wants grouped indices)
     uvid = corner_uv_ids(T).reshape(-1)
-    key = np.unique(np.repeat(lab, 3) * (int(uvid.max()) + 1) + uvid)
-    chart = key // (int(uvid.max()) + 1)
+    k = int(uvid.max()) + 1
+    key = np.unique(np.repeat(lab, 3) * k + uvid)
+    chart = key // k
     first = np.unique(uvid, return_index=True)[1]
-    pts = T.reshape(-1, 2)[first[key % (int(uvid.max()) + 1)]]
+    pts = T.reshape(-1, 2)[first[key % k]]
     present, group = np.unique(chart, return_inverse=True)
     env = shapely.oriented_envelope(shapely.multipoints(pts, indices=group))
     rect[present] = shapely.area(env)
