@@ -5,7 +5,7 @@ STAMP := $(VENV)/.installed
 DATA ?= $(if $(ARTUV_BENCH_DATA),$(ARTUV_BENCH_DATA),$(abspath ../shared/data))
 export ARTUV_BENCH_DATA := $(if $(wildcard $(DATA)),$(DATA),)
 
-.PHONY: venv demo test bench clean
+.PHONY: venv demo test bench clean leaderboards
 
 venv: $(STAMP)
 
@@ -28,3 +28,14 @@ bench: $(STAMP)
 
 clean:
 	rm -rf runs .pytest_cache
+
+METHODS := xatlas blender-smart blender-angle blender-conformal blender-minstretch igl-lscm igl-slim meshlab-voronoi
+EVAL := $(BIN)/artuv-bench evaluate --out results --jobs 2 --quiet
+
+# Every built-in method on both benchmarks over the data root, then the published tables.
+# Failures of a method on a mesh are results (failure rows), not errors of this target.
+leaderboards: $(STAMP)
+	@test -n "$(ARTUV_BENCH_DATA)" || { echo "set ARTUV_BENCH_DATA (or run artuv-bench download all)"; exit 1; }
+	for m in $(METHODS); do $(EVAL) --method $$m --benchmark fam || true; done
+	for m in $(METHODS) artist; do $(EVAL) --method $$m --benchmark artuv || true; done
+	$(BIN)/artuv-bench leaderboard --results results --out leaderboards

@@ -5,6 +5,7 @@ Layout under ``--out`` (default ``results/``)::
     <benchmark>/<method>/<config>/<mesh>.parquet   one row per metric (long format)
     <benchmark>/<method>/<config>/_uv/<mesh>.npz   the method's UVs, the packed UVs and the seams it was given
     runs/<time>-<benchmark>-<method>.json          the run record (config, versions, commit, hashes, machine)
+    _seams/<provider>/<mesh sha256>.npz            seam-provider output, computed once and shared by methods
 
 ``<config>`` is a fingerprint of everything that changes numbers (method and its
 version and options, benchmark version, seam provider, packer settings), so
@@ -53,7 +54,7 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("metrics_seconds", False, "s", "wall time of computing the metrics", "run"),
     MetricInfo("utilization_as_returned", True, "%", "utilization of the UVs as the method returned them", "packing"),
     MetricInfo("ssim_artist", True, "", "proxy: mean over charts of the SSIM between the aligned silhouette of "
-               "the method's chart and the artist's (given-seams protocol)", "neatness"),
+               "the method's chart and the artist's (given-seams protocol, seam-respecting methods only)", "neatness"),
     MetricInfo("l1_artist", False, "", "proxy: mean over charts of the aligned L1 to the artist UV", "neatness"),
 ]}
 ALL_METRICS = {**METRICS, **RUN_METRICS}
@@ -152,7 +153,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path)
     with tempfile.TemporaryDirectory(prefix="artuv-eval-") as tmp:
         task = {"mesh_path": str(path), "method": cfg.method, "options": cfg.options or {},
                 "protocol": cfg.benchmark.protocol, "seams": cfg.seams, "memory_mb": cfg.memory_mb,
-                "out": str(Path(tmp) / "result.npz")}
+                "out": str(Path(tmp) / "result.npz"), "seam_cache": str(Path(cfg.out) / "_seams")}
         res = _run_worker(task, cfg.timeout)
         arrays = dict(np.load(task["out"])) if res.get("ok") else {}
     if not res.get("ok"):
@@ -171,8 +172,9 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path)
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
     t0 = time.perf_counter()
-    values = measure(mesh, raw, packed, seams if cfg.benchmark.protocol == "given_seams" else None,
-                     artist=mesh if mesh.has_uv and cfg.benchmark.protocol == "given_seams" else None)
+    # the artist-similarity proxies compare chart by chart: only for methods that kept the artist's charts
+    compare = cfg.benchmark.protocol == "given_seams" and method_info.needs_seams and mesh.has_uv
+    values = measure(mesh, raw, packed, seams if compare else None, artist=mesh if compare else None)
     values["metrics_seconds"] = time.perf_counter() - t0
     values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"],
                   pack_seconds=pack_s)

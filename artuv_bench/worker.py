@@ -23,6 +23,34 @@ def _limit_memory(mb: int) -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 
+def _cached_seams(task: dict, provider: str, mesh, provide):
+    """Seams of a provider for this mesh, computed once per results folder and reused by every method.
+
+    The cache key is the provider and the mesh file's sha256; the time recorded is the time it took
+    to compute them (also when read from the cache), so ``seam_seconds`` means the same either way.
+    """
+    import hashlib
+    import os
+
+    cache = task.get("seam_cache")
+    path = None
+    if cache:
+        digest = hashlib.sha256(Path(task["mesh_path"]).read_bytes()).hexdigest()[:24]
+        path = Path(cache) / provider / f"{digest}.npz"
+        if path.is_file():
+            z = np.load(path)
+            return z["seams"], float(z["seconds"])
+    t0 = time.perf_counter()
+    seams = provide(provider, mesh)
+    seconds = time.perf_counter() - t0
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, seams=seams, seconds=seconds)
+        os.replace(tmp, path)
+    return seams, seconds
+
+
 def run_task(task: dict) -> dict:
     from .benchmarks import load_mesh
     from .methods import MethodError, get_method
@@ -32,14 +60,10 @@ def run_task(task: dict) -> dict:
     options = dict(task.get("options") or {})
     method = get_method(task["method"], **options)
     labels, provider, seam_seconds = None, "", 0.0
-    if task["protocol"] == "given_seams":
-        provider = "artist"
-    elif method.info.needs_seams:
-        provider = task.get("seams") or DEFAULT_FULL
+    if method.info.needs_seams:  # full methods cut for themselves, on either protocol
+        provider = "artist" if task["protocol"] == "given_seams" else (task.get("seams") or DEFAULT_FULL)
     if provider:
-        t0 = time.perf_counter()
-        labels = provide(provider, mesh)
-        seam_seconds = time.perf_counter() - t0
+        labels, seam_seconds = _cached_seams(task, provider, mesh, provide)
     # the method sees the mesh without its UVs unless it is the artist method
     given = mesh if task["method"] == "artist" else type(mesh)(mesh.V, mesh.F, name=mesh.name)
     t0 = time.perf_counter()
