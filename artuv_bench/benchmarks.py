@@ -76,7 +76,8 @@ class Benchmark:
     def summary(self) -> dict:
         return {"name": self.name, "version": self.version, "protocol": self.protocol,
                 "main_metric": self.main_metric, "packer": self.packer, "meshes": len(self.meshes),
-                "mesh_sha256": {m.name: m.sha256 for m in self.meshes}, "description": self.description}
+                "mesh_sha256": {m.name: m.sha256 for m in self.meshes},
+                "mesh_files": {m.name: m.file for m in self.meshes}, "description": self.description}
 
 
 def manifest_rows() -> list[dict]:

@@ -101,6 +101,18 @@ def cmd_benchmarks(args) -> int:
     return 0
 
 
+def cmd_leaderboard(args) -> int:
+    from .leaderboard import build
+
+    written = build(Path(args.results), Path(args.out), report=not args.no_report, report_meshes=args.report_meshes)
+    for bench, path in written.items():
+        print(f"{bench}: {path}")
+    if not written:
+        print(f"no results under {args.results}")
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="artuv-bench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -137,6 +149,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--force", action="store_true", help="recompute meshes that already have results")
     e.add_argument("--quiet", action="store_true")
     e.set_defaults(func=cmd_evaluate)
+
+    lb = sub.add_parser("leaderboard", help="results -> tables and the visual report")
+    lb.add_argument("--results", default="results")
+    lb.add_argument("--out", default="leaderboards")
+    lb.add_argument("--no-report", action="store_true", help="tables only, no HTML report")
+    lb.add_argument("--report-meshes", type=int, default=12, help="meshes per benchmark in the visual report")
+    lb.set_defaults(func=cmd_leaderboard)
 
     sub.add_parser("methods", help="list the unwrappers").set_defaults(func=cmd_methods)
     sub.add_parser("benchmarks", help="list the benchmarks").set_defaults(func=cmd_benchmarks)

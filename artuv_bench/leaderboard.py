@@ -1,0 +1,255 @@
+"""Results folder -> published tables: ``leaderboards/<benchmark>.md``, ``.csv``, ``.parquet``.
+
+The leaderboard is a function of the results folder (and of the paper's reported
+numbers in ``artuv_bench/data/reported.json``, which are shown beside ours and
+never enter our aggregates).  Per benchmark:
+
+- an aggregate table of our runs: mean and median over meshes of each metric, the
+  number of meshes done and failed, and the rank by the benchmark's main metric
+  (direction from the metric registry); a metric with no value is missing, not 0;
+- the paper's reported rows, labelled "reported in the paper, not run here";
+- a per-mesh table of the main metric (one row per mesh, one column per method,
+  failures shown as failed with their reason), with the paper's per-mesh numbers
+  where it has them;
+- provenance: benchmark version and mesh hashes, method versions, machine, date,
+  git commit and the command to regenerate.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+#: columns of the aggregate table per benchmark (the paper's first, then the field's)
+COLUMNS = {
+    "fam": ["distortion", "distortion_scale_free", "runtime_s", "fragments", "conformal", "flipped_pct",
+            "overlap_pct", "utilization", "seam_length", "rectangularity"],
+    "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "l1_artist", "rectangularity",
+              "boundary_axis_alignment", "flipped_pct", "overlap_pct", "conformal", "fragments", "runtime_s"],
+}
+DEFAULT_COLUMNS = ["distortion", "distortion_scale_free", "utilization", "fragments", "runtime_s"]
+MISSING = "–"
+
+
+def reported() -> dict:
+    return json.loads(resources.files("artuv_bench.data").joinpath("reported.json").read_text(encoding="utf-8"))
+
+
+def metric_info(name: str):
+    from .evaluate import ALL_METRICS
+    return ALL_METRICS.get(name)
+
+
+def load_results(results: Path) -> pd.DataFrame:
+    """Every result row under ``results`` with an ``entry`` label per (method, config)."""
+    files = sorted(p for p in Path(results).glob("*/*/*/*.parquet") if not p.name.startswith("_"))
+    if not files:
+        return pd.DataFrame(columns=["benchmark", "method", "config", "mesh", "metric", "value", "status", "entry"])
+    df = pd.concat([pd.read_parquet(p) for p in files], ignore_index=True)
+    labels = {}
+    for (bench, method), g in df.groupby(["benchmark", "method"]):
+        configs = sorted(g["config"].unique())
+        for c in configs:
+            sub = g[g["config"] == c]
+            label = method
+            if len(configs) > 1:
+                prov = ",".join(sorted(set(sub["seam_provider"]) - {""})) or "-"
+                label = f"{method} [seams: {prov}; {c[:6]}]"
+            labels[(bench, method, c)] = label
+    df["entry"] = [labels[k] for k in zip(df["benchmark"], df["method"], df["config"])]
+    return df
+
+
+def load_runs(results: Path) -> dict[tuple[str, str, str], dict]:
+    runs = {}
+    for p in Path(results).glob("*/*/*/_run.json"):
+        rec = json.loads(p.read_text())
+        runs[(rec["benchmark"]["name"], rec["method"]["name"], rec["config_fingerprint"])] = rec
+    return runs
+
+
+def aggregate(df: pd.DataFrame, benchmark: str, metrics: list[str]) -> pd.DataFrame:
+    """One row per entry: ``n_meshes``, ``n_ok``, ``n_failed`` and ``<metric>_mean``/``_median``, ranked."""
+    d = df[df["benchmark"] == benchmark]
+    rows = []
+    for entry, g in d.groupby("entry", sort=True):
+        meshes = g["mesh"].unique()
+        failed = g[g["status"] == "failed"]["mesh"].unique()
+        ok = g[g["status"] == "ok"]
+        row = {"entry": entry, "method": g["method"].iloc[0], "method_version": g["method_version"].iloc[0],
+               "seam_provider": ",".join(sorted(set(g["seam_provider"]) - {""})), "packer": g["packer"].iloc[0],
+               "n_meshes": len(meshes), "n_ok": len(meshes) - len(failed), "n_failed": len(failed)}
+        for m in metrics:
+            vals = ok[ok["metric"] == m]["value"].to_numpy(dtype=float)
+            vals = vals[np.isfinite(vals)]
+            row[f"{m}_mean"] = float(vals.mean()) if len(vals) else np.nan
+            row[f"{m}_median"] = float(np.median(vals)) if len(vals) else np.nan
+            row[f"{m}_n"] = int(len(vals))
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    if out.empty:
+        return out
+    main = metrics[0]
+    info = metric_info(main)
+    ascending = not (info.higher_is_better if info else False)
+    out["rank"] = out[f"{main}_mean"].rank(method="min", ascending=ascending, na_option="keep")
+    return out.sort_values(["rank", "entry"], na_position="last").reset_index(drop=True)
+
+
+def per_mesh(df: pd.DataFrame, benchmark: str, metric: str) -> pd.DataFrame:
+    """Mesh x entry table of ``metric``: floats, or the string ``failed: <reason>``."""
+    d = df[df["benchmark"] == benchmark]
+    meshes = sorted(d["mesh"].unique())
+    table = pd.DataFrame(index=meshes, columns=sorted(d["entry"].unique()), dtype=object)
+    for (entry, mesh), g in d.groupby(["entry", "mesh"]):
+        if (g["status"] == "failed").any():
+            table.loc[mesh, entry] = "failed: " + str(g[g["status"] == "failed"]["reason"].iloc[0])
+        else:
+            v = g[g["metric"] == metric]["value"]
+            table.loc[mesh, entry] = float(v.iloc[0]) if len(v) and np.isfinite(v.iloc[0]) else np.nan
+    table.index.name = "mesh"
+    return table
+
+
+def fmt(x, digits: int = 4) -> str:
+    if isinstance(x, str):
+        return x
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return MISSING
+    if float(x).is_integer() and abs(x) < 1e6:
+        return str(int(x))
+    ax = abs(x)
+    if ax >= 100:
+        return f"{x:.1f}"
+    if ax >= 1:
+        return f"{x:.{max(digits - 1, 2)}g}" if ax < 10 else f"{x:.2f}"
+    return f"{x:.{digits}g}"
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _direction(m: str) -> str:
+    info = metric_info(m)
+    return "" if info is None else (" ↑" if info.higher_is_better else " ↓")
+
+
+def render_markdown(benchmark: str, agg: pd.DataFrame, mesh_table: pd.DataFrame, metrics: list[str],
+                    provenance: dict, rep: dict | None) -> str:
+    out = [f"# Leaderboard: {benchmark}", "",
+           "Generated by `artuv-bench leaderboard` from the results folder; do not edit by hand.", ""]
+    out += [f"- Benchmark: `{benchmark}` version {provenance['benchmark_version']}, "
+            f"{provenance['n_meshes']} meshes, protocol `{provenance['protocol']}`, main metric "
+            f"`{metrics[0]}`; mesh hashes digest `{provenance['mesh_digest']}` (list below).",
+            f"- Packer: {provenance['packer']}.",
+            f"- Runs: {provenance['dates']}; machine: {provenance['machine']}; commit {provenance['commits']}.",
+            f"- Regenerate: `{provenance['command']}`.", ""]
+    out += ["## Our runs", "",
+            "Mean (median) over the meshes a method completed; `n` counts meshes done / failed. "
+            "Ranked by the mean of the main metric. Missing values are shown as " + MISSING + ".", ""]
+    header = ["rank", "method", "version", "seams", "done / failed"] + [m + _direction(m) for m in metrics]
+    rows = []
+    for r in agg.itertuples(index=False):
+        r = r._asdict()
+        cells = [fmt(r["rank"]), r["entry"], r["method_version"], r["seam_provider"] or "-",
+                 f"{r['n_ok']} / {r['n_failed']}"]
+        cells += [f"{fmt(r[f'{m}_mean'])} ({fmt(r[f'{m}_median'])})" if r[f"{m}_n"] else MISSING for m in metrics]
+        rows.append(cells)
+    out += [_md_table(header, rows), ""]
+    if rep:
+        names = list(rep["metrics"])
+        out += ["## Reported in the paper, not run here", "",
+                f"{reported()['citation']}. These rows are the paper's own numbers on its own files and "
+                "hardware; they are not in our aggregates or ranks.", ""]
+        out += [_md_table(["method (reported)"] + [rep["metrics"][n] for n in names],
+                          [[k] + [fmt(v.get(n)) for n in names] for k, v in rep["aggregate"].items()]), ""]
+    out += [f"## Per mesh: `{metrics[0]}`", ""]
+    cols = list(mesh_table.columns)
+    rep_cols = []
+    if rep and rep.get("per_mesh") and rep.get("per_mesh_metric") == metrics[0]:
+        rep_cols = list(next(iter(rep["per_mesh"].values())).keys())
+    header = ["mesh"] + cols + [f"{c} (reported)" for c in rep_cols]
+    rows = []
+    for mesh in mesh_table.index:
+        cells = [mesh] + [fmt(mesh_table.loc[mesh, c]) for c in cols]
+        cells += [fmt(rep["per_mesh"].get(mesh, {}).get(c)) for c in rep_cols]
+        rows.append(cells)
+    out += [_md_table(header, rows), ""]
+    out += ["## Provenance", "", "| method | version | config | git commit | date |", "|---|---|---|---|---|"]
+    out += [f"| {p['entry']} | {p['version']} | `{p['config']}` | `{p['commit'][:10]}` | {p['date']} |"
+            for p in provenance["methods"]]
+    out += ["", "<details><summary>Mesh sha256</summary>", "", "| mesh | sha256 |", "|---|---|"]
+    out += [f"| {k} | `{v}` |" for k, v in sorted(provenance["mesh_sha256"].items())]
+    out += ["", "</details>", ""]
+    return "\n".join(out)
+
+
+def provenance_of(df: pd.DataFrame, runs: dict, benchmark: str) -> dict:
+    d = df[df["benchmark"] == benchmark]
+    recs = [runs[k] for k in runs if k[0] == benchmark and k[2] in set(d["config"])]
+    hashes = {}
+    for r in recs:
+        hashes.update(r["benchmark"].get("mesh_sha256", {}))
+    digest = hashlib.sha256("".join(f"{k}:{v}" for k, v in sorted(hashes.items())).encode()).hexdigest()[:16]
+    methods = []
+    for (b, m, c), r in sorted(runs.items()):
+        if b == benchmark and c in set(d["config"]):
+            entry = d[d["config"] == c]["entry"].iloc[0]
+            methods.append({"entry": entry, "version": r["method"]["version"], "config": c,
+                            "commit": r.get("git_commit", ""), "date": r.get("started", "")})
+    packers = sorted({json.dumps(r.get("packer", {}), sort_keys=True) for r in recs})
+    machines = sorted({f"{r['machine']['processor']}, {r['machine']['cpus']} CPUs" for r in recs})
+    dates = sorted(r.get("started", "") for r in recs)
+    bv = sorted({r["benchmark"]["version"] for r in recs}) or sorted(set(d["benchmark_version"]))
+    return {"benchmark_version": ", ".join(bv), "n_meshes": len(hashes) or d["mesh"].nunique(),
+            "protocol": recs[0]["benchmark"]["protocol"] if recs else "?", "mesh_digest": digest,
+            "mesh_sha256": hashes, "methods": methods,
+            "packer": "; ".join(packers) if packers else "?", "machine": "; ".join(machines) or "?",
+            "dates": f"{dates[0]} .. {dates[-1]}" if dates else "?",
+            "commits": ", ".join(sorted({r.get('git_commit', '')[:10] for r in recs})) or "?",
+            "command": "make leaderboards  (or: artuv-bench leaderboard --results results --out leaderboards)"}
+
+
+def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12) -> dict[str, Path]:
+    """Write every benchmark's tables (and the visual report); returns the Markdown paths."""
+    df = load_results(results)
+    runs = load_runs(results)
+    rep_all = reported()["benchmarks"]
+    out.mkdir(parents=True, exist_ok=True)
+    written = {}
+    for bench in sorted(df["benchmark"].unique()):
+        metrics = COLUMNS.get(bench, DEFAULT_COLUMNS)
+        agg = aggregate(df, bench, metrics)
+        table = per_mesh(df, bench, metrics[0])
+        prov = provenance_of(df, runs, bench)
+        md = render_markdown(bench, agg, table, metrics, prov, rep_all.get(bench))
+        (out / f"{bench}.md").write_text(md, encoding="utf-8")
+        long = []
+        for r in agg.to_dict("records"):
+            for m in metrics:
+                long.append({"benchmark": bench, "source": "ours", "entry": r["entry"], "method": r["method"],
+                             "method_version": r["method_version"], "metric": m, "mean": r[f"{m}_mean"],
+                             "median": r[f"{m}_median"], "n": r[f"{m}_n"], "n_ok": r["n_ok"],
+                             "n_failed": r["n_failed"], "rank": r["rank"]})
+        for name, vals in (rep_all.get(bench) or {}).get("aggregate", {}).items():
+            for m, v in vals.items():
+                long.append({"benchmark": bench, "source": "reported in the paper, not run here", "entry": name,
+                             "method": name, "method_version": "", "metric": m, "mean": float(v),
+                             "median": np.nan, "n": 0, "n_ok": 0, "n_failed": 0, "rank": np.nan})
+        tab = pd.DataFrame(long)
+        tab.to_csv(out / f"{bench}.csv", index=False)
+        tab.to_parquet(out / f"{bench}.parquet", index=False)
+        table.to_csv(out / f"{bench}_per_mesh.csv")
+        written[bench] = out / f"{bench}.md"
+    if report:
+        from .report import build_report
+        build_report(df, results, out / "report", rep_all, max_meshes=report_meshes)
+    return written
