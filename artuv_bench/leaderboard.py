@@ -117,17 +117,14 @@ def per_mesh(df: pd.DataFrame, benchmark: str, metric: str) -> pd.DataFrame:
 
 
 def fmt(x, digits: int = 4) -> str:
+    """Numbers to ``digits`` significant digits; missing (None, NaN) as :data:`MISSING`; strings as is."""
     if isinstance(x, str):
         return x
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return MISSING
-    if float(x).is_integer() and abs(x) < 1e6:
-        return str(int(x))
-    ax = abs(x)
-    if ax >= 100:
-        return f"{x:.1f}"
-    if ax >= 1:
-        return f"{x:.{max(digits - 1, 2)}g}" if ax < 10 else f"{x:.2f}"
+    x = float(x)
+    if abs(x) >= 10 ** digits:
+        return f"{x:.0f}"
     return f"{x:.{digits}g}"
 
 

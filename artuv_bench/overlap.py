@@ -18,8 +18,10 @@ import shapely
 
 from .geometry import signed_areas_2d
 
-#: raw candidate pairs generated per chunk (bounds the memory of the grid pass)
+#: candidate pairs tested per batch (bounds the memory)
 _CHUNK = 1 << 20
+#: grid cell side, in median triangle box sides
+_CELL = 2.0
 #: relative margin of the shared-edge / shared-vertex orientation tests; far
 #: below the separating-axis tolerance (1e-9), so a pair they discard is one the
 #: separating-axis test would discard as well
@@ -89,40 +91,41 @@ def _topology_disjoint(T, FL, sign, a, b) -> np.ndarray:
     of one of the four edges through ``p``.  Pairs not decided here return False.
     """
     FA, FB = FL[a], FL[b]
-    eq = FA[:, :, None] == FB[:, None, :]  # (k, 3 of A, 3 of B)
-    mA, mB = eq.any(axis=2), eq.any(axis=1)
-    ns = mA.sum(axis=1)
+    eq = [[FA[:, k] == FB[:, l] for l in range(3)] for k in range(3)]
+    mA = [eq[k][0] | eq[k][1] | eq[k][2] for k in range(3)]
+    mB = [eq[0][l] | eq[1][l] | eq[2][l] for l in range(3)]
+    ns = mA[0].view(np.int8) + mA[1].view(np.int8) + mA[2].view(np.int8)
+    # the shared vertex (one shared) or the sum of the shared ones' positions (two shared)
+    kA = mA[1].view(np.int8) + 2 * mA[2].view(np.int8)
+    kB = mB[1].view(np.int8) + 2 * mB[2].view(np.int8)
     out = np.zeros(len(a), dtype=bool)
-    r = np.arange(3)
 
     e = np.flatnonzero(ns == 2)  # shared edge
     if len(e):
-        ea, eb = a[e], b[e]
-        kA = np.argmin(mA[e], axis=1)  # A's third vertex
-        kB = np.argmin(mB[e], axis=1)
+        ea, eb, n = a[e], b[e], np.arange(len(e))
+        ka = 3 - kA[e]  # A's third vertex
+        kb = 3 - kB[e]
         TA = T[ea]
-        u = TA[np.arange(len(e)), (kA + 1) % 3]
-        v = TA[np.arange(len(e)), (kA + 2) % 3]
-        w = T[eb, kB]
-        uv, uw = v - u, w - u
+        u = TA[n, (ka + 1) % 3]
+        uv = TA[n, (ka + 2) % 3] - u
+        uw = T[eb, kb] - u
         # (A3, u, v) is A's own vertex order, so A3 lies on the side sign(A) of u -> v
         c = sign[ea] * _cross(uv, uw)
         out[e] = c <= _TOPO_EPS * _norm(uv) * _norm(uw)
 
     s = np.flatnonzero(ns == 1)  # shared vertex
     if len(s):
-        sa, sb = a[s], b[s]
-        n = np.arange(len(s))
-        kA = np.argmax(mA[s], axis=1)
-        kB = np.argmax(mB[s], axis=1)
+        sa, sb, n = a[s], b[s], np.arange(len(s))
+        ka, kb = kA[s].astype(np.intp), kB[s].astype(np.intp)
         TA, TB = T[sa], T[sb]
-        p = TA[n, kA]
+        p = TA[n, ka]
         # the other two vertices of each, counter-clockwise around p
-        swapA, swapB = sign[sa] < 0, sign[sb] < 0
-        a1 = TA[n, (kA + np.where(swapA, 2, 1)) % 3] - p
-        a2 = TA[n, (kA + np.where(swapA, 1, 2)) % 3] - p
-        b1 = TB[n, (kB + np.where(swapB, 2, 1)) % 3] - p
-        b2 = TB[n, (kB + np.where(swapB, 1, 2)) % 3] - p
+        oA = np.where(sign[sa] < 0, 2, 1)
+        oB = np.where(sign[sb] < 0, 2, 1)
+        a1 = TA[n, (ka + oA) % 3] - p
+        a2 = TA[n, (ka + 3 - oA) % 3] - p
+        b1 = TB[n, (kb + oB) % 3] - p
+        b2 = TB[n, (kb + 3 - oB) % 3] - p
         la1, la2, lb1, lb2 = _norm(a1), _norm(a2), _norm(b1), _norm(b2)
         c11, m11 = _cross(a1, b1), _TOPO_EPS * la1 * lb1
         c12, m12 = _cross(a1, b2), _TOPO_EPS * la1 * lb2
@@ -132,17 +135,17 @@ def _topology_disjoint(T, FL, sign, a, b) -> np.ndarray:
                   | ((c21 >= -m21) & (c22 >= -m22))    # B left of p -> a2, A right of it
                   | ((c11 >= -m11) & (c21 >= -m21))    # A right of p -> b1, B left of it
                   | ((c12 <= m12) & (c22 <= m22)))     # A left of p -> b2, B right of it
-    del r
     return out
 
 
 def _grid_entries(lo: np.ndarray, hi: np.ndarray):
-    """Cell size and the ``(triangle, cell x, cell y)`` entries of a uniform grid over the boxes."""
+    """Entries ``(triangle, cell x, cell y)`` of a uniform grid over the boxes ``lo, hi (m, 2)``,
+    and the low corner cell ``(m, 2)`` of each box."""
     m = len(lo)
     origin = lo.min(axis=0)
     span = float((hi.max(axis=0) - origin).max())
     ext = (hi - lo).max(axis=1)
-    h = 2.0 * float(np.median(ext))
+    h = _CELL * float(np.median(ext))
     if not h > 0:
         h = span if span > 0 else 1.0
     h = max(h, span * 2.0 ** -30)  # cell coordinates stay small integers
@@ -163,40 +166,38 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray):
 
 
 def _candidate_chunks(lo: np.ndarray, hi: np.ndarray):
-    """Yield ``(a, b)``, ``a < b``: every pair whose boxes overlap with positive area, once."""
+    """Yield ``(a, b)``, ``a < b``: every pair whose boxes overlap with positive area, once each."""
     c0, tri, cx, cy = _grid_entries(lo, hi)
     NY = int(cy.max()) + 1
-    order = np.argsort(cx * NY + cy, kind="stable")  # stable: triangle ids ascend inside a cell
-    tri, cx, cy = tri[order], cx[order], cy[order]
     key = cx * NY + cy
+    order = np.argsort(key, kind="stable")  # stable: triangle ids ascend inside a cell
+    tri, key = tri[order], key[order]
+    # a pair is reported only in the cell holding the low corner of the boxes' intersection:
+    # that is the cell where (in x, and in y) one of the two boxes starts
+    code = ((c0[tri, 0] == cx[order]).view(np.uint8) | ((c0[tri, 1] == cy[order]).view(np.uint8) << 1))
     E = len(tri)
     start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     end = np.r_[start[1:], E]
-    cell_end = np.repeat(end, end - start)
-    follow = cell_end - np.arange(E) - 1  # later entries of the same cell
-    csum = np.cumsum(follow)
-    total = int(csum[-1]) if E else 0
-    box = np.column_stack([lo, hi])
-    e0 = 0
-    while e0 < E:
-        base = int(csum[e0 - 1]) if e0 else 0
-        e1 = int(np.searchsorted(csum, base + _CHUNK, side="right"))
-        e1 = max(e1, e0 + 1)
-        f = follow[e0:e1]
-        k = int(f.sum())
-        if k:
-            P = np.repeat(np.arange(e0, e1), f)
-            Q = P + 1 + (np.arange(k) - np.repeat(np.cumsum(f) - f, f))
-            a, b = tri[P], tri[Q]
-            # report a pair only in the cell holding the low corner of the boxes' intersection
-            keep = (np.maximum(c0[a, 0], c0[b, 0]) == cx[P]) & (np.maximum(c0[a, 1], c0[b, 1]) == cy[P])
-            a, b = a[keep], b[keep]
-            Ba, Bb = box[a], box[b]
-            keep = ((Ba[:, 0] < Bb[:, 2]) & (Bb[:, 0] < Ba[:, 2])
-                    & (Ba[:, 1] < Bb[:, 3]) & (Bb[:, 1] < Ba[:, 3]))
-            yield a[keep], b[keep]
-        e0 = e1
-    del total
+    follow = np.repeat(end, end - start) - np.arange(E) - 1  # later entries of the same cell
+    x0, y0, x1, y1 = (np.ascontiguousarray(c) for c in (lo[tri, 0], lo[tri, 1], hi[tri, 0], hi[tri, 1]))
+    idx = np.flatnonzero(follow > 0)
+    buf_a, buf_b, size = [], [], 0
+    d = 1
+    while len(idx):
+        P, Q = idx, idx + d
+        k = (code[P] | code[Q]) == 3
+        k &= (x0[P] < x1[Q]) & (x0[Q] < x1[P]) & (y0[P] < y1[Q]) & (y0[Q] < y1[P])
+        if k.any():
+            buf_a.append(tri[P[k]])
+            buf_b.append(tri[Q[k]])
+            size += len(buf_a[-1])
+            if size >= _CHUNK:
+                yield np.concatenate(buf_a), np.concatenate(buf_b)
+                buf_a, buf_b, size = [], [], 0
+        d += 1
+        idx = idx[follow[idx] >= d]
+    if size:
+        yield np.concatenate(buf_a), np.concatenate(buf_b)
 
 
 def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,

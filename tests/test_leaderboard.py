@@ -1,0 +1,126 @@
+"""Leaderboard generation from a tiny synthetic results folder with known values."""
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pytest
+
+from artuv_bench.evaluate import RESULT_SCHEMA
+from artuv_bench.leaderboard import MISSING, aggregate, build, load_results, per_mesh
+
+
+def write_results(root: Path, method: str, values: dict, failed: dict | None = None, bench="fam", version="1"):
+    """values: mesh -> {metric: value}; failed: mesh -> reason."""
+    cfg = f"cfg{method}"
+    folder = root / bench / method / cfg
+    folder.mkdir(parents=True)
+    base = dict(method=method, method_version="v1", benchmark=bench, benchmark_version=version,
+                seam_provider="", packer="xatlas", config=cfg, detail="")
+    for mesh, metrics in values.items():
+        rows = [{**base, "mesh": mesh, "metric": k, "value": float(v), "status": "ok", "reason": ""}
+                for k, v in metrics.items()]
+        pa.parquet.write_table(pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), folder / f"{mesh}.parquet")
+    for mesh, reason in (failed or {}).items():
+        rows = [{**base, "mesh": mesh, "metric": "failed", "value": float("nan"), "status": "failed", "reason": reason}]
+        pa.parquet.write_table(pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), folder / f"{mesh}.parquet")
+    rec = {"benchmark": {"name": bench, "version": version, "protocol": "full",
+                         "mesh_sha256": {m: "ab" * 32 for m in list(values) + list(failed or {})}},
+           "method": {"name": method, "version": "v1"}, "config_fingerprint": cfg, "git_commit": "deadbeef" * 5,
+           "started": "2026-12-13T00:00:00Z", "packer": {"packer": "xatlas"},
+           "machine": {"processor": "cpu", "cpus": 2}}
+    (folder / "_run.json").write_text(json.dumps(rec))
+
+
+import pyarrow.parquet  # noqa: E402  (pa.parquet above)
+
+
+@pytest.fixture
+def results(tmp_path):
+    root = tmp_path / "results"
+    write_results(root, "a", {"bunny": {"distortion": 1.0, "runtime_s": 2.0, "fragments": 3},
+                              "cow": {"distortion": 3.0, "runtime_s": 4.0, "fragments": 5},
+                              "spot": {"distortion": 8.0, "runtime_s": 6.0, "fragments": 1}})
+    write_results(root, "b", {"bunny": {"distortion": 2.0, "runtime_s": 1.0},
+                              "cow": {"distortion": 2.0, "runtime_s": 1.0}}, failed={"spot": "timeout"})
+    write_results(root, "c", {"bunny": {"distortion": 0.5, "runtime_s": 9.0, "fragments": 7},
+                              "cow": {"distortion": 0.5, "runtime_s": 9.0, "fragments": 7},
+                              "spot": {"distortion": 0.5, "runtime_s": 9.0, "fragments": 7}})
+    return root
+
+
+def test_aggregates_ranks_means_medians_and_missing(results):
+    df = load_results(results)
+    agg = aggregate(df, "fam", ["distortion", "runtime_s", "fragments"]).set_index("entry")
+    assert agg.loc["a", "distortion_mean"] == pytest.approx(4.0) and agg.loc["a", "distortion_median"] == 3.0
+    assert agg.loc["b", "distortion_mean"] == 2.0 and agg.loc["b", "n_failed"] == 1 and agg.loc["b", "n_ok"] == 2
+    assert agg.loc["c", "distortion_mean"] == 0.5
+    # lower distortion is better: c, b, a
+    assert agg["rank"].to_dict() == {"c": 1.0, "b": 2.0, "a": 3.0}
+    # b never reported fragments: missing, not zero
+    assert np.isnan(agg.loc["b", "fragments_mean"]) and agg.loc["b", "fragments_n"] == 0
+
+
+def test_per_mesh_table_shows_failures(results):
+    t = per_mesh(load_results(results), "fam", "distortion")
+    assert t.loc["spot", "b"] == "failed: timeout"
+    assert t.loc["cow", "a"] == 3.0 and list(t.index) == ["bunny", "cow", "spot"]
+
+
+def test_markdown_csv_parquet_and_reported_rows_kept_apart(results, tmp_path):
+    out = tmp_path / "lb"
+    written = build(results, out, report=False)
+    md = written["fam"].read_text()
+    # columns: distortion, distortion_scale_free, runtime_s, fragments, ...: mean (median)
+    M = MISSING
+    assert f"| 1 | c | v1 | - | 3 / 0 | 0.5 (0.5) | {M} | 9 (9) | 7 (7) | {M} |" in md
+    assert f"| 2 | b | v1 | - | 2 / 1 | 2 (2) | {M} | 1 (1) | {M} | {M} |" in md
+    assert f"| 3 | a | v1 | - | 3 / 0 | 4 (3) | {M} | 4 (4) | 3 (3) | {M} |" in md
+    assert "failed: timeout" in md
+    assert "## Reported in the paper, not run here" in md and "| XAtlas | 9.44 | 80.4 | 1292 |" in md
+    assert "| bunny | 1 | 2 | 0.5 | 61.83 | 16.84 | 7.33 | 58.19 |" in md  # per mesh: ours, then reported
+    assert "make leaderboards" in md and "deadbeef" in md
+    tab = pd.read_parquet(out / "fam.parquet")
+    ours, rep = tab[tab.source == "ours"], tab[tab.source != "ours"]
+    assert set(rep.source) == {"reported in the paper, not run here"} and set(rep.entry) == {"XAtlas", "Nuvo", "FAM", "ArtUV"}
+    assert set(ours.entry) == {"a", "b", "c"}  # the paper's rows never enter our aggregates
+    assert ours[(ours.entry == "a") & (ours.metric == "distortion")]["mean"].item() == pytest.approx(4.0)
+    assert pd.read_csv(out / "fam.csv").shape == tab.shape
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)")
+def test_report_loads_in_headless_chromium(tmp_path, monkeypatch):
+    from artuv_bench.benchmarks import custom
+    from artuv_bench.evaluate import EvalConfig, evaluate
+    from artuv_bench.shapes import bent_strip, cylinder_three_islands
+    from artuv_bench.writers import save
+
+    folder = tmp_path / "meshes"
+    save(cylinder_three_islands(16), folder / "cyl.obj")
+    save(bent_strip(), folder / "strip.glb")
+    res = tmp_path / "results"
+    for m in ("xatlas", "tests.plugins:Crash"):
+        evaluate(EvalConfig(m, custom(folder), None, out=res, timeout=60), progress=False)
+    out = tmp_path / "lb"
+    build(res, out)
+    index = out / "report" / "index.html"
+    text = index.read_text()
+    imgs = [s.split("'")[0] for s in text.split("<img src='")[1:]]
+    assert len(imgs) == 1 + 2 * 3  # summary + 2 meshes x 3 images for xatlas (the crash has none)
+    assert all((index.parent / p).is_file() for p in imgs)
+    assert "failed: crashed" in text
+    shot = tmp_path / "shot.png"
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=1000,1400",
+           "--virtual-time-budget=3000", index.as_uri()]
+    subprocess.run(cmd, capture_output=True, timeout=120)
+    from PIL import Image
+    im = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    assert im.std() > 5 and (im < 128).mean() > 0.001  # not blank: text and pictures were drawn
