@@ -1,11 +1,11 @@
 """UV overlap: triangle pairs whose images share positive area.
 
 Candidates are the pairs of triangles whose bounding boxes overlap (a numpy
-uniform grid over the boxes).  Pairs that share a UV edge or a UV vertex (by
-index in ``F``) are decided by a cheap exact orientation test where it is
-conclusive; the rest go through a vectorised separating-axis test that
-discards pairs that only touch, and shapely's exact clipping measures the few
-pairs left.
+uniform grid over the boxes with a sweep along x inside each cell).  Pairs that
+share a UV edge or a UV vertex (an index in ``F``) are mostly decided by an
+orientation test around the shared edge or vertex; the rest go through a
+vectorised separating-axis test that discards pairs that only touch, and
+shapely's exact clipping measures the few pairs left.
 
 Touching triangles (a shared edge or vertex) intersect in zero area and never
 count; ``rel_tol`` sets the share of the smaller triangle's area above which an
@@ -18,14 +18,18 @@ import shapely
 
 from .geometry import signed_areas_2d
 
-#: candidate pairs tested per batch (bounds the memory)
-_CHUNK = 1 << 20
-#: grid cell side, in median triangle box sides
-_CELL = 2.0
-#: relative margin of the shared-edge / shared-vertex orientation tests; far
-#: below the separating-axis tolerance (1e-9), so a pair they discard is one the
-#: separating-axis test would discard as well
+#: separating-axis tolerance: a gap of ``-SAT_REL_TOL`` times the pair's size still separates
+SAT_REL_TOL = 1e-9
+#: relative margin of the shared-edge / shared-vertex orientation tests.  Far below
+#: ``SAT_REL_TOL``: a pair they discard is one the separating-axis test discards too
+#: (disjoint interiors, or an overlap thinner than its tolerance), so they change no result.
 _TOPO_EPS = 1e-12
+#: candidate pairs per batch through the exact tests (bounds the memory)
+_BATCH = 1 << 20
+#: grid cell sides, in median triangle box sides (x is swept inside a cell, so cells are wide)
+_CELL_X, _CELL_Y = 16.0, 2.0
+#: at most this many grid entries per triangle on average (else the cells grow)
+_MAX_ENTRIES = 8
 
 
 def triangle_polygons(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -33,7 +37,45 @@ def triangle_polygons(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     return shapely.polygons(UV[F])
 
 
-def separated(A: np.ndarray, B: np.ndarray, rel_tol: float = 1e-9) -> np.ndarray:
+# ---------------------------------------------------------------- separating axes
+
+def _sat_data(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """``(m, 19)`` per triangle, from vertex coordinates ``X, Y (m, 3)``: the vertices
+    ``x0 y0 x1 y1 x2 y2``, the unit edge normals ``n0 n1 n2`` (edge e: vertex e -> e+1),
+    the triangle's own projection range on them ``lo0..2, hi0..2``, and its size
+    (largest box side)."""
+    m = len(X)
+    D = np.empty((m, 19))
+    D[:, 0:6:2], D[:, 1:6:2] = X, Y
+    for e in range(3):
+        f = (e + 1) % 3
+        nx, ny = -(Y[:, f] - Y[:, e]), X[:, f] - X[:, e]
+        ln = np.maximum(np.sqrt(nx * nx + ny * ny), 1e-300)
+        nx, ny = nx / ln, ny / ln
+        D[:, 6 + 2 * e], D[:, 7 + 2 * e] = nx, ny
+        q0, q1, q2 = (X[:, v] * nx + Y[:, v] * ny for v in range(3))
+        D[:, 12 + e] = np.minimum(np.minimum(q0, q1), q2)
+        D[:, 15 + e] = np.maximum(np.maximum(q0, q1), q2)
+    ext_x = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2]) - np.minimum(np.minimum(X[:, 0], X[:, 1]), X[:, 2])
+    ext_y = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2]) - np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
+    D[:, 18] = np.maximum(ext_x, ext_y)
+    return D
+
+
+def _sat_separated(DA: np.ndarray, DB: np.ndarray, rel_tol: float) -> np.ndarray:
+    """``(k,) bool`` from the ``_sat_data`` rows of the two triangles of each pair."""
+    tol = rel_tol * np.maximum(DA[:, 18], DB[:, 18])
+    sep = np.zeros(len(DA), dtype=bool)
+    for S, O in ((DA, DB), (DB, DA)):  # O projected on S's normals
+        for e in range(3):
+            nx, ny = S[:, 6 + 2 * e], S[:, 7 + 2 * e]
+            q0, q1, q2 = (O[:, 2 * v] * nx + O[:, 2 * v + 1] * ny for v in range(3))
+            sep |= S[:, 15 + e] <= np.minimum(np.minimum(q0, q1), q2) + tol
+            sep |= np.maximum(np.maximum(q0, q1), q2) <= S[:, 12 + e] + tol
+    return sep
+
+
+def separated(A: np.ndarray, B: np.ndarray, rel_tol: float = SAT_REL_TOL) -> np.ndarray:
     """``(k,) bool``: triangle pairs ``A, B (k, 3, 2)`` whose interiors are disjoint.
 
     Separating-axis test over the six edge normals; a gap of ``-rel_tol`` times
@@ -41,91 +83,67 @@ def separated(A: np.ndarray, B: np.ndarray, rel_tol: float = 1e-9) -> np.ndarray
     """
     A = np.asarray(A, dtype=np.float64)
     B = np.asarray(B, dtype=np.float64)
-    NA, loA, hiA, extA = _sat_data(A)
-    NB, loB, hiB, extB = _sat_data(B)
-    tol = rel_tol * np.maximum(extA, extB)
-    return _sat(A, NA, loA, hiA, B, NB, loB, hiB, tol)
+    return _sat_separated(_sat_data(A[..., 0], A[..., 1]), _sat_data(B[..., 0], B[..., 1]), rel_tol)
 
 
-def _sat_data(T: np.ndarray):
-    """Per triangle ``T (m, 3, 2)``: unit edge normals ``(m, 3, 2)``, the triangle's own
-    projection range on them ``lo, hi (m, 3)``, and its size (largest box side) ``(m,)``."""
-    d = np.roll(T, -1, axis=1) - T  # edge e: vertex e -> e + 1
-    N = np.empty_like(d)
-    N[..., 0] = -d[..., 1]
-    N[..., 1] = d[..., 0]
-    N /= np.maximum(np.sqrt(N[..., 0] ** 2 + N[..., 1] ** 2), 1e-300)[..., None]
-    P = _project(T, N)
-    ext = np.maximum(np.ptp(T[..., 0], axis=1), np.ptp(T[..., 1], axis=1))
-    return N, P.min(axis=2), P.max(axis=2), ext
+# ---------------------------------------------------------------- shared edges and vertices
 
-
-def _project(T: np.ndarray, N: np.ndarray) -> np.ndarray:
-    """``(k, 3 normals, 3 vertices)``: the vertices of ``T (k, 3, 2)`` projected on ``N (k, 3, 2)``."""
-    return T[:, None, :, 0] * N[:, :, None, 0] + T[:, None, :, 1] * N[:, :, None, 1]
-
-
-def _sat(A, NA, loA, hiA, B, NB, loB, hiB, tol) -> np.ndarray:
-    t = tol[:, None]
-    Q = _project(B, NA)  # B on A's normals
-    sep = ((hiA <= Q.min(axis=2) + t) | (Q.max(axis=2) <= loA + t)).any(axis=1)
-    Q = _project(A, NB)  # A on B's normals
-    sep |= ((hiB <= Q.min(axis=2) + t) | (Q.max(axis=2) <= loB + t)).any(axis=1)
-    return sep
-
-
-def _cross(p, q):
+def _cross(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
 
 
-def _norm(p):
-    return np.sqrt(p[:, 0] ** 2 + p[:, 1] ** 2)
+def _norm(p: np.ndarray) -> np.ndarray:
+    return np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1])
 
 
-def _topology_disjoint(T, FL, sign, a, b) -> np.ndarray:
-    """``(k,) bool``: pairs ``a, b`` sharing a UV edge or vertex (by index) whose interiors
-    are certainly disjoint (or overlap by far less than the separating-axis tolerance).
+def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
+                       a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(k,) bool``: pairs ``a, b`` of triangles ``FL = (F[:, 0], F[:, 1], F[:, 2])`` sharing a UV edge or vertex (by
+    index) that do not overlap (beyond far less than the separating-axis tolerance).
 
-    A shared edge: the third vertices lie strictly on opposite sides of the edge's line.
-    A shared vertex ``p``: the two triangles' wedges at ``p`` are separated by the line
-    of one of the four edges through ``p``.  Pairs not decided here return False.
+    A shared edge: the third vertices lie on opposite sides of the edge's line.
+    A shared vertex ``p``: the two wedges at ``p`` are separated by the line of one
+    of the four edges through ``p`` (convex wedges with a common apex and disjoint
+    interiors always are).  Other pairs, and those not decided, give False.
+    ``sign``: the triangles' windings (+1 counter-clockwise, -1 clockwise).
     """
-    FA, FB = FL[a], FL[b]
-    eq = [[FA[:, k] == FB[:, l] for l in range(3)] for k in range(3)]
-    mA = [eq[k][0] | eq[k][1] | eq[k][2] for k in range(3)]
-    mB = [eq[0][l] | eq[1][l] | eq[2][l] for l in range(3)]
-    ns = mA[0].view(np.int8) + mA[1].view(np.int8) + mA[2].view(np.int8)
-    # the shared vertex (one shared) or the sum of the shared ones' positions (two shared)
-    kA = mA[1].view(np.int8) + 2 * mA[2].view(np.int8)
-    kB = mB[1].view(np.int8) + 2 * mB[2].view(np.int8)
+    A0, A1, A2 = (c[a] for c in FL)
+    B0, B1, B2 = (c[b] for c in FL)
+    e00, e01, e02 = A0 == B0, A0 == B1, A0 == B2
+    e10, e11, e12 = A1 == B0, A1 == B1, A1 == B2
+    e20, e21, e22 = A2 == B0, A2 == B1, A2 == B2
+    mA0, mA1, mA2 = e00 | e01 | e02, e10 | e11 | e12, e20 | e21 | e22
+    mB0, mB1, mB2 = e00 | e10 | e20, e01 | e11 | e21, e02 | e12 | e22
+    ns = mA0.view(np.int8) + mA1.view(np.int8) + mA2.view(np.int8)
     out = np.zeros(len(a), dtype=bool)
 
-    e = np.flatnonzero(ns == 2)  # shared edge
+    e = np.flatnonzero(ns == 2)  # a shared edge u -> v (in A's order after A's third vertex)
     if len(e):
-        ea, eb, n = a[e], b[e], np.arange(len(e))
-        ka = 3 - kA[e]  # A's third vertex
-        kb = 3 - kB[e]
-        TA = T[ea]
-        u = TA[n, (ka + 1) % 3]
-        uv = TA[n, (ka + 2) % 3] - u
-        uw = T[eb, kb] - u
-        # (A3, u, v) is A's own vertex order, so A3 lies on the side sign(A) of u -> v
-        c = sign[ea] * _cross(uv, uw)
+        m0, m1 = mA0[e], mA1[e]
+        a0, a1, a2 = A0[e], A1[e], A2[e]
+        u = np.where(~m0, a1, np.where(~m1, a2, a0))
+        v = np.where(~m0, a2, np.where(~m1, a0, a1))
+        w = np.where(~mB0[e], B0[e], np.where(~mB1[e], B1[e], B2[e]))  # B's third vertex
+        U = UV[u]
+        uv, uw = UV[v] - U, UV[w] - U
+        # A's third vertex lies on the side sign(A) of u -> v: B's must be on the other
+        c = sign[a[e]] * _cross(uv, uw)
         out[e] = c <= _TOPO_EPS * _norm(uv) * _norm(uw)
 
-    s = np.flatnonzero(ns == 1)  # shared vertex
+    s = np.flatnonzero(ns == 1)  # one shared vertex p
     if len(s):
-        sa, sb, n = a[s], b[s], np.arange(len(s))
-        ka, kb = kA[s].astype(np.intp), kB[s].astype(np.intp)
-        TA, TB = T[sa], T[sb]
-        p = TA[n, ka]
-        # the other two vertices of each, counter-clockwise around p
-        oA = np.where(sign[sa] < 0, 2, 1)
-        oB = np.where(sign[sb] < 0, 2, 1)
-        a1 = TA[n, (ka + oA) % 3] - p
-        a2 = TA[n, (ka + 3 - oA) % 3] - p
-        b1 = TB[n, (kb + oB) % 3] - p
-        b2 = TB[n, (kb + 3 - oB) % 3] - p
+        def wedge(M0, M1, C0, C1, C2, sg):
+            """The apex and the two other vertices, counter-clockwise around it."""
+            p = np.where(M0, C0, np.where(M1, C1, C2))
+            nxt = np.where(M0, C1, np.where(M1, C2, C0))
+            prv = np.where(M0, C2, np.where(M1, C0, C1))
+            ccw = sg > 0
+            return p, np.where(ccw, nxt, prv), np.where(ccw, prv, nxt)
+
+        p, ia1, ia2 = wedge(mA0[s], mA1[s], A0[s], A1[s], A2[s], sign[a[s]])
+        _, ib1, ib2 = wedge(mB0[s], mB1[s], B0[s], B1[s], B2[s], sign[b[s]])
+        P = UV[p]
+        a1, a2, b1, b2 = UV[ia1] - P, UV[ia2] - P, UV[ib1] - P, UV[ib2] - P
         la1, la2, lb1, lb2 = _norm(a1), _norm(a2), _norm(b1), _norm(b2)
         c11, m11 = _cross(a1, b1), _TOPO_EPS * la1 * lb1
         c12, m12 = _cross(a1, b2), _TOPO_EPS * la1 * lb2
@@ -138,67 +156,72 @@ def _topology_disjoint(T, FL, sign, a, b) -> np.ndarray:
     return out
 
 
-def _grid_entries(lo: np.ndarray, hi: np.ndarray):
-    """Entries ``(triangle, cell x, cell y)`` of a uniform grid over the boxes ``lo, hi (m, 2)``,
-    and the low corner cell ``(m, 2)`` of each box."""
-    m = len(lo)
-    origin = lo.min(axis=0)
-    span = float((hi.max(axis=0) - origin).max())
-    ext = (hi - lo).max(axis=1)
-    h = _CELL * float(np.median(ext))
-    if not h > 0:
-        h = span if span > 0 else 1.0
-    h = max(h, span * 2.0 ** -30)  # cell coordinates stay small integers
+# ---------------------------------------------------------------- candidate pairs
+
+def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray):
+    """Yield batches ``(a, b)``, ``a < b``, of all pairs of boxes ``[x0, x1] x [y0, y1]``
+    (each of positive width and height) that overlap with positive area, each pair once.
+
+    A uniform grid of cells; inside a cell the boxes are sorted by ``x0`` and swept.
+    A pair is reported only in the cell holding the low corner of the intersection
+    of its boxes.
+    """
+    m = len(x0)
+    ox, oy = x0.min(), y0.min()
+    span = max(x1.max() - ox, y1.max() - oy)
+    med = float(np.median(np.maximum(x1 - x0, y1 - y0)))
+    hx, hy = _CELL_X * med, _CELL_Y * med
+    floor = max(span * 2.0 ** -30, 1e-300)  # cell coordinates stay small integers
+    hx, hy = max(hx, floor), max(hy, floor)
     while True:
-        c0 = np.floor((lo - origin) / h).astype(np.int64)
-        c1 = np.floor((hi - origin) / h).astype(np.int64)
-        nxy = c1 - c0 + 1
-        cnt = nxy[:, 0] * nxy[:, 1]
-        if cnt.sum() <= 16 * m + 1024:
+        cx0 = np.floor((x0 - ox) / hx).astype(np.int64)
+        cy0 = np.floor((y0 - oy) / hy).astype(np.int64)
+        nx = np.floor((x1 - ox) / hx).astype(np.int64) - cx0 + 1
+        ny = np.floor((y1 - oy) / hy).astype(np.int64) - cy0 + 1
+        if (nx * ny.astype(np.float64)).sum() <= _MAX_ENTRIES * m + 1024:  # float: no overflow
             break
-        h *= 2.0
-    tri = np.repeat(np.arange(m), cnt)
-    local = np.arange(len(tri)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    ny = nxy[tri, 1]
-    cx = c0[tri, 0] + local // ny
-    cy = c0[tri, 1] + local % ny
-    return c0, tri, cx, cy
-
-
-def _candidate_chunks(lo: np.ndarray, hi: np.ndarray):
-    """Yield ``(a, b)``, ``a < b``: every pair whose boxes overlap with positive area, once each."""
-    c0, tri, cx, cy = _grid_entries(lo, hi)
-    NY = int(cy.max()) + 1
-    key = cx * NY + cy
-    order = np.argsort(key, kind="stable")  # stable: triangle ids ascend inside a cell
+        hx, hy = 2 * hx, 2 * hy
+    perm = np.argsort(x0, kind="stable")  # entries in x0 order: a stable sort by cell keeps it
+    c = (nx * ny)[perm]
+    tri = np.repeat(perm, c)
+    local = np.arange(len(tri)) - np.repeat(np.cumsum(c) - c, c)
+    nyt = ny[tri]
+    ex, ey = local // nyt, local % nyt  # cell offsets from the box's low corner cell
+    key = (cx0[tri] + ex) * (int(cy0.max() + ny.max()) + 1) + (cy0[tri] + ey)
+    order = np.argsort(key, kind="stable")
     tri, key = tri[order], key[order]
-    # a pair is reported only in the cell holding the low corner of the boxes' intersection:
-    # that is the cell where (in x, and in y) one of the two boxes starts
-    code = ((c0[tri, 0] == cx[order]).view(np.uint8) | ((c0[tri, 1] == cy[order]).view(np.uint8) << 1))
+    # 1: the box starts in this cell in x, 2: in y; a pair's low corner cell is where
+    # (in x, and in y) one of the two boxes starts
+    code = (ex[order] == 0).view(np.uint8) | ((ey[order] == 0).view(np.uint8) << 1)
     E = len(tri)
     start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     end = np.r_[start[1:], E]
     follow = np.repeat(end, end - start) - np.arange(E) - 1  # later entries of the same cell
-    x0, y0, x1, y1 = (np.ascontiguousarray(c) for c in (lo[tri, 0], lo[tri, 1], hi[tri, 0], hi[tri, 1]))
-    idx = np.flatnonzero(follow > 0)
-    buf_a, buf_b, size = [], [], 0
-    d = 1
-    while len(idx):
-        P, Q = idx, idx + d
-        k = (code[P] | code[Q]) == 3
-        k &= (x0[P] < x1[Q]) & (x0[Q] < x1[P]) & (y0[P] < y1[Q]) & (y0[Q] < y1[P])
+    bx0, bx1, by0, by1 = x0[tri], x1[tri], y0[tri], y1[tri]
+    P = np.flatnonzero(follow > 0)
+    buf_a, buf_b, size, d = [], [], 0, 1
+    while len(P):
+        Q = P + d
+        # sweep: Q starts at or right of P (in x0 order), so x-overlap is x0[Q] < x1[P];
+        # once that fails it fails for every later Q of the cell
+        live = bx0[Q] < bx1[P]
+        P, Q = P[live], Q[live]
+        k = ((code[P] | code[Q]) == 3) & (by0[P] < by1[Q]) & (by0[Q] < by1[P])
         if k.any():
-            buf_a.append(tri[P[k]])
-            buf_b.append(tri[Q[k]])
-            size += len(buf_a[-1])
-            if size >= _CHUNK:
+            ta, tb = tri[P[k]], tri[Q[k]]
+            buf_a.append(np.minimum(ta, tb))
+            buf_b.append(np.maximum(ta, tb))
+            size += len(ta)
+            if size >= _BATCH:
                 yield np.concatenate(buf_a), np.concatenate(buf_b)
                 buf_a, buf_b, size = [], [], 0
         d += 1
-        idx = idx[follow[idx] >= d]
+        P = P[follow[P] >= d]
     if size:
         yield np.concatenate(buf_a), np.concatenate(buf_b)
 
+
+# ---------------------------------------------------------------- overlapping pairs
 
 def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
                       group: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,53 +229,57 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
 
     With ``group : (m,) int`` only pairs from different groups are returned
     (overlap between islands); without it, every pair (overlap inside a chart).
-    Degenerate triangles (zero UV area) take part in no pair, nor do triangles
-    with non-finite UVs.  Pairs come sorted by ``(i, j)``.
+    Degenerate triangles (zero UV area) take part in no pair, nor do triangles with
+    non-finite UVs.  Pairs come sorted by ``(i, j)``; the areas are shapely's.
     """
-    UV = np.asarray(UV, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    UV = np.asarray(UV)
     signed = signed_areas_2d(UV, F)
-    area = np.abs(signed)
-    live = np.flatnonzero((area > 0) & np.isfinite(area))
+    area = np.abs(signed)  # in the input's precision: which triangles are degenerate, the threshold
+    UV = UV.astype(np.float64, copy=False)  # the geometry in float64
     empty = np.zeros(0, dtype=np.int64)
+    live = np.flatnonzero((area > 0) & np.isfinite(area))
+    FL = F[live]
+    X, Y = UV[FL, 0], UV[FL, 1]
+    fin = np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)
+    if not fin.all():
+        live, FL, X, Y = live[fin], FL[fin], X[fin], Y[fin]
     if len(live) < 2:
         return empty, empty, np.zeros(0)
-    FL = F[live]
-    T = UV[FL]
-    if not np.isfinite(T).all():
-        ok = np.isfinite(T).all(axis=(1, 2))
-        live, FL, T = live[ok], FL[ok], T[ok]
-        if len(live) < 2:
-            return empty, empty, np.zeros(0)
-    sign = np.sign(signed[live])
+    sign = np.sign(signed[live] if signed.dtype == np.float64 else signed_areas_2d(UV, FL))  # windings
     g = None if group is None else np.asarray(group)[live]
-    N, lo_s, hi_s, ext = _sat_data(T)
-    lo, hi = T.min(axis=1), T.max(axis=1)
+    x0 = np.minimum(np.minimum(X[:, 0], X[:, 1]), X[:, 2])
+    x1 = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2])
+    y0 = np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
+    y1 = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2])
+    cols = tuple(np.ascontiguousarray(FL[:, k]) for k in range(3))
+    D = None  # separating-axis data of all triangles, made once many pairs need it
 
     keep_a, keep_b = [], []
-    for a, b in _candidate_chunks(lo, hi):
+    for a, b in _box_pairs(x0, y0, x1, y1):
         if g is not None:
             k = g[a] != g[b]
             a, b = a[k], b[k]
-        if len(a) == 0:
-            continue
-        k = ~_topology_disjoint(T, FL, sign, a, b)
+        k = ~_topology_disjoint(UV, cols, sign, a, b)  # most candidates only touch along an edge/vertex
         a, b = a[k], b[k]
         if len(a) == 0:
             continue
-        tol = 1e-9 * np.maximum(ext[a], ext[b])
-        k = ~_sat(T[a], N[a], lo_s[a], hi_s[a], T[b], N[b], lo_s[b], hi_s[b], tol)
+        if D is None and 4 * len(a) < len(X):
+            DA, DB = _sat_data(X[a], Y[a]), _sat_data(X[b], Y[b])
+        else:
+            D = _sat_data(X, Y) if D is None else D
+            DA, DB = D[a], D[b]
+        k = ~_sat_separated(DA, DB, SAT_REL_TOL)
         keep_a.append(a[k])
         keep_b.append(b[k])
-    if not keep_a:
-        return empty, empty, np.zeros(0)
-    a, b = np.concatenate(keep_a), np.concatenate(keep_b)
+    a = np.concatenate(keep_a) if keep_a else empty
+    b = np.concatenate(keep_b) if keep_b else empty
     if len(a) == 0:
         return empty, empty, np.zeros(0)
     o = np.lexsort((b, a))
     a, b = a[o], b[o]
     used, inv = np.unique(np.concatenate([a, b]), return_inverse=True)
-    polys = shapely.polygons(T[used])
+    polys = shapely.polygons(UV[FL[used]])
     inter = shapely.area(shapely.intersection(polys[inv[:len(a)]], polys[inv[len(a):]]))
     i, j = live[a], live[b]
     hit = inter > rel_tol * np.minimum(area[i], area[j])
