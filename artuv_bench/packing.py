@@ -58,34 +58,19 @@ def pack_xatlas(mesh: Mesh, s: PackSettings) -> Mesh:
 
 def pack_blender(mesh: Mesh, s: PackSettings) -> Mesh:
     from .loaders import weld
-    from .unwrap.blender import _bpy, _holder, build_mesh
+    from .unwrap.blender import uv_operator
 
-    bpy = _bpy()
-    Fw = weld(mesh.V)[0][mesh.F]
-    me = build_mesh(bpy, weld(mesh.V)[1], Fw, "pack")
-    ob = _holder(bpy)
-    old = ob.data
-    try:
-        me.uv_layers.new(name="UVMap")
-        me.uv_layers.active.data.foreach_set("uv", mesh.corner_uv.reshape(-1).astype(np.float32))
-        ob.data = me
-        bpy.ops.object.mode_set(mode="EDIT")
-        bpy.ops.mesh.select_all(action="SELECT")
+    index, welded = weld(mesh.V)
+
+    def operate(bpy):
         bpy.ops.uv.select_all(action="SELECT")
         bpy.ops.uv.pack_islands(shape_method="CONCAVE", margin=s.margin, rotate=s.rotate, scale=True,
                                 udim_source="CLOSEST_UDIM")
-        bpy.ops.object.mode_set(mode="OBJECT")
-        loop_uv = np.zeros(2 * len(me.loops), dtype=np.float32)
-        me.uv_layers.active.data.foreach_get("uv", loop_uv)
-    finally:
-        if ob.mode != "OBJECT":
-            bpy.ops.object.mode_set(mode="OBJECT")
-        ob.data = old
-        bpy.data.meshes.remove(me)
-    corner = loop_uv.reshape(-1, 3, 2).astype(np.float64)
-    # keep the input's UV sharing: a UV vertex takes the packed position of its first corner
+
+    loop_uv = uv_operator(welded, index[mesh.F], operate, loop_uv=mesh.corner_uv.reshape(-1, 2))
+    # keep the input's UV sharing: a UV vertex takes the packed position of its corner
     uv = np.zeros_like(mesh.UV)
-    uv[mesh.FUV.reshape(-1)] = corner.reshape(-1, 2)
+    uv[mesh.FUV.reshape(-1)] = loop_uv
     return Mesh(mesh.V, mesh.F, uv, mesh.FUV.copy(), name=mesh.name)
 
 

@@ -13,43 +13,27 @@ import numpy as np
 
 from ..loaders import weld
 from ..mesh import Mesh
-from ..unwrap.blender import _bpy, _holder, build_mesh
+from ..unwrap import UnwrapError
+from ..unwrap.blender import uv_operator
 from . import BUILTIN, MethodError
-from .charts import edge_keys
 
 
 def _run(mesh: Mesh, seams: np.ndarray | None, op: str, **kw) -> Mesh:
-    bpy = _bpy()
     index, welded = weld(mesh.V)
     Fw = index[mesh.F]
-    me = build_mesh(bpy, welded, Fw, "eval")
-    ob = _holder(bpy)
-    old = ob.data
-    try:
-        if len(me.polygons) != len(Fw):
-            raise MethodError("blender_mesh_invalid", "Blender changed the face count")
-        if seams is not None:
-            ev = np.zeros(2 * len(me.edges), dtype=np.int32)
-            me.edges.foreach_get("vertices", ev)
-            me.edges.foreach_set("use_seam", np.isin(edge_keys(ev, len(welded)), edge_keys(seams, len(welded))))
-        me.uv_layers.new(name="UVMap")
-        ob.data = me
-        bpy.ops.object.mode_set(mode="EDIT")
-        bpy.ops.mesh.select_all(action="SELECT")
+
+    def operate(bpy):
         if op == "smart":
             bpy.ops.uv.smart_project(**kw)
         else:
             bpy.ops.uv.unwrap(method=op, **kw)
-        bpy.ops.object.mode_set(mode="OBJECT")
-        loop_uv = np.zeros(2 * len(me.loops), dtype=np.float32)
-        me.uv_layers.active.data.foreach_get("uv", loop_uv)
-    finally:
-        if ob.mode != "OBJECT":
-            bpy.ops.object.mode_set(mode="OBJECT")
-        ob.data = old
-        bpy.data.meshes.remove(me)
-    corner = loop_uv.reshape(-1, 3, 2).astype(np.float64)
-    if not np.isfinite(corner).all() or np.ptp(corner.reshape(-1, 2), axis=0).min() <= 1e-9:
+
+    try:
+        loop_uv = uv_operator(welded, Fw, operate, seams=seams)
+    except UnwrapError as exc:
+        raise MethodError(exc.reason, exc.detail) from None
+    corner = loop_uv.reshape(-1, 3, 2)
+    if not np.isfinite(corner).all() or np.ptp(loop_uv, axis=0).min() <= 1e-9:
         raise MethodError("blender_failed", "Blender left collapsed or NaN UVs (its unwrap failed)")
     return compact(mesh, Fw, corner)
 

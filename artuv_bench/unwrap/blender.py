@@ -69,11 +69,14 @@ def _holder(bpy):
     return ob
 
 
-def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
-    """Unwrap one chart; returns ``(uv (n, 2), seconds inside bpy.ops.uv.unwrap)``.
+def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | None = None,
+                loop_uv: np.ndarray | None = None) -> np.ndarray:
+    """Run UV operators on a fresh mesh ``V (n,3)``, ``F (m,3)`` in edit mode, everything selected.
 
-    The chart is a mesh of its own, so its boundary (the island boundary) is the
-    only cut Blender sees; no interior edge is a seam.
+    ``operate(bpy)`` calls the operators; ``seams`` (``(s, 2)`` vertex pairs) are
+    marked as seams, ``loop_uv (3m, 2)`` preloads the UV layer.  Returns the
+    layer's UVs per loop, ``(3m, 2) float64`` (loop ``3f + c`` is corner ``c`` of face ``f``).
+    Raises :class:`UnwrapError` ``blender_mesh_invalid`` if Blender changed the counts.
     """
     bpy = _bpy()
     me = build_mesh(bpy, V, F)
@@ -82,25 +85,46 @@ def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple
     try:
         if len(me.vertices) != len(V) or len(me.polygons) != len(F):
             raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
+        if seams is not None and len(seams):
+            from ..methods.charts import edge_keys
+            ev = np.zeros(2 * len(me.edges), dtype=np.int32)
+            me.edges.foreach_get("vertices", ev)
+            me.edges.foreach_set("use_seam", np.isin(edge_keys(ev, len(V)), edge_keys(seams, len(V))))
         me.uv_layers.new(name="UVMap")
+        if loop_uv is not None:
+            me.uv_layers.active.data.foreach_set("uv", np.ascontiguousarray(loop_uv, dtype=np.float32).ravel())
         ob.data = me
         bpy.ops.object.mode_set(mode="EDIT")
         bpy.ops.mesh.select_all(action="SELECT")
-        t0 = time.perf_counter()
-        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
-                          fill_holes=False, correct_aspect=False)
-        secs = time.perf_counter() - t0
+        operate(bpy)
         bpy.ops.object.mode_set(mode="OBJECT")
-        loop_uv = np.zeros(2 * len(me.loops), dtype=np.float32)
-        me.uv_layers.active.data.foreach_get("uv", loop_uv)
+        out = np.zeros(2 * len(me.loops), dtype=np.float32)
+        me.uv_layers.active.data.foreach_get("uv", out)
     finally:
         if ob.mode != "OBJECT":
             bpy.ops.object.mode_set(mode="OBJECT")
         ob.data = old
         bpy.data.meshes.remove(me)
-    loop_uv = loop_uv.reshape(-1, 2).astype(np.float64)
+    return out.reshape(-1, 2).astype(np.float64)
+
+
+def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
+    """Unwrap one chart; returns ``(uv (n, 2), seconds inside bpy.ops.uv.unwrap)``.
+
+    The chart is a mesh of its own, so its boundary (the island boundary) is the
+    only cut Blender sees; no interior edge is a seam.
+    """
+    timing = {}
+
+    def operate(bpy):
+        t0 = time.perf_counter()
+        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
+                          fill_holes=False, correct_aspect=False)
+        timing["s"] = time.perf_counter() - t0
+
+    loop_uv = uv_operator(V, F, operate)
     uv = np.zeros((len(V), 2))
     uv[F.ravel()] = loop_uv
     if np.abs(uv[F.ravel()] - loop_uv).max(initial=0.0) > 1e-6:
         raise UnwrapError("blender_split_vertex", "a chart vertex received two UVs (the chart is not a disk)")
-    return uv, secs
+    return uv, timing["s"]
