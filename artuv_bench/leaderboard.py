@@ -33,6 +33,33 @@ COLUMNS = {
               "boundary_axis_alignment", "flipped_pct", "overlap_pct", "conformal", "fragments", "runtime_s"],
 }
 DEFAULT_COLUMNS = ["distortion", "distortion_scale_free", "utilization", "fragments", "runtime_s"]
+
+#: what a reader must know before comparing our numbers with the paper's
+DIFFERENCES = {
+    "fam": [
+        "Mesh files: the FAM authors never published theirs; ours are the closest public versions (some "
+        "decimated, some not clean). `distortion` scales as 1/length of the mesh, so it is comparable with "
+        "the paper only where our file has the paper's scale (with xatlas: lucy, beast, ogre, bimba agree "
+        "within ~25%; planck, dragon, spot do not). Use `distortion_scale_free` to compare methods here.",
+        "Packing: every method's charts are repacked by xatlas's pack-only mode into a 1024-texel square "
+        "before `distortion` and `utilization` are read.",
+        "Runtime: this machine (see provenance), one CPU core per mesh, wall time of the unwrap call only; "
+        "the paper's runtimes are from its own hardware (Nuvo and FAM train per mesh on a GPU).",
+        "Seam-needing methods (Blender's unwrappers, libigl) take xatlas's charts here (the seam provider "
+        "column); the paper's ArtUV row uses SeamGPT, which is not run here yet.",
+        "Nuvo, FAM and ArtUV are not run here: their rows are the paper's.",
+    ],
+    "artuv": [
+        "Test set: 100 CC0 base meshes with artist UVs chosen by a salted content hash, not the paper's "
+        "(unreleased) ArtUV-200K test models; mesh units differ, so `distortion` is not comparable with the "
+        "paper's column (use `distortion_scale_free` between methods).",
+        "Packing: Blender's CONCAVE `pack_islands` with rotation for every method (the paper used "
+        "UVPackMaster, tighter still), so utilization is lower across the board.",
+        "Artist-level: the paper ran a user study; we cannot. `ssim_artist`, `l1_artist`, `rectangularity` "
+        "and `boundary_axis_alignment` are measurable proxies, not the study's score.",
+        "Maya and 3DsMax are not available here; their rows (and ArtUV's) are the paper's.",
+    ],
+}
 MISSING = "–"
 
 
@@ -168,6 +195,8 @@ def render_markdown(benchmark: str, agg: pd.DataFrame, mesh_table: pd.DataFrame,
                 "hardware; they are not in our aggregates or ranks.", ""]
         out += [_md_table(["method (reported)"] + [rep["metrics"][n] for n in names],
                           [[k] + [fmt(v.get(n)) for n in names] for k, v in rep["aggregate"].items()]), ""]
+    if benchmark in DIFFERENCES:
+        out += ["## How this differs from the paper", ""] + [f"- {d}" for d in DIFFERENCES[benchmark]] + [""]
     out += [f"## Per mesh: `{metrics[0]}`", ""]
     cols = list(mesh_table.columns)
     rep_cols = []
