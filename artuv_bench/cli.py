@@ -75,7 +75,8 @@ def cmd_evaluate(args) -> int:
     cfg = EvalConfig(args.method, bench, _data_root(args.data), out=Path(args.out), jobs=args.jobs,
                      timeout=args.timeout, memory_mb=args.memory_mb, seams=args.seams or "",
                      pack=PackSettings(packer=args.packer) if args.packer else None, options=options,
-                     force=args.force)
+                     force=args.force,
+                     retry_failed=None if args.retry_failed is None else tuple(args.retry_failed))
     rec = evaluate(cfg, progress=not args.quiet)
     c = rec["counts"]
     print(f"{args.method} on {bench.name} v{bench.version}: {c['ok']} ok, {c['failed']} failed, "
@@ -147,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--folder", help="meshes of a custom benchmark")
     e.add_argument("--protocol", choices=["full", "given_seams"], help="custom benchmark protocol")
     e.add_argument("--force", action="store_true", help="recompute meshes that already have results")
+    e.add_argument("--retry-failed", nargs="*", metavar="REASON",
+                   help="recompute meshes whose result failed (only these reasons, if given)")
     e.add_argument("--quiet", action="store_true")
     e.set_defaults(func=cmd_evaluate)
 

@@ -75,6 +75,8 @@ class EvalConfig:
     pack: PackSettings | None = None
     options: dict | None = None
     force: bool = False
+    #: recompute meshes whose stored result failed (with one of these reasons; empty tuple: any reason)
+    retry_failed: tuple[str, ...] | None = None
 
     def key(self, method_version: str) -> dict:
         pk = self.pack or PackSettings(packer=self.benchmark.packer)
@@ -221,7 +223,18 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
         raise ValueError("--method cmd needs --cmd \"tool {input} {output}\"")
     key = fingerprint(cfg.key(info.version))
     folder = Path(cfg.out) / cfg.benchmark.name / cfg.method / key
-    todo = [m for m in cfg.benchmark.meshes if cfg.force or not (folder / f"{m.name}.parquet").is_file()]
+    def pending(m: BenchmarkMesh) -> bool:
+        path = folder / f"{m.name}.parquet"
+        if cfg.force or not path.is_file():
+            return True
+        if cfg.retry_failed is not None:
+            import pyarrow.parquet as pq
+            t = pq.read_table(path, columns=["status", "reason"]).to_pandas()
+            bad = t[t["status"] == "failed"]
+            return bool(len(bad)) and (not cfg.retry_failed or bool(bad["reason"].isin(cfg.retry_failed).any()))
+        return False
+
+    todo = [m for m in cfg.benchmark.meshes if pending(m)]
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     t0 = time.perf_counter()
     counts = {"ok": 0, "failed": 0, "skipped": len(cfg.benchmark.meshes) - len(todo)}

@@ -139,3 +139,12 @@ def test_packing_keeps_mirrored_and_tiny_charts_apart():
         assert m["overlap_pct"] == 0 and m["fragments"] == 40, packer
         assert 20 < m["utilization"] <= 100
         assert packed.UV.min() >= -1e-9 and packed.UV.max() <= 1 + 1e-9
+
+
+def test_retry_failed_recomputes_only_failures(folder, tmp_path):
+    rec, _ = run(folder, tmp_path, "tests.plugins:NaNs")
+    assert rec["counts"]["failed"] == 2
+    rec, _ = run(folder, tmp_path, "tests.plugins:NaNs", retry_failed=("timeout",))
+    assert rec["counts"] == {"ok": 0, "failed": 0, "skipped": 2}
+    rec, _ = run(folder, tmp_path, "tests.plugins:NaNs", retry_failed=("nan_uv",))
+    assert rec["counts"] == {"ok": 0, "failed": 2, "skipped": 0}

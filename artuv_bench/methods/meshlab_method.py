@@ -33,25 +33,25 @@ class VoronoiAtlas:
         if len(Fn) != len(mesh.F):
             raise MethodError("meshlab_changed_mesh", f"{len(Fn)} faces returned for {len(mesh.F)}")
         if not (len(Vn) == len(mesh.V) and np.allclose(Vn, mesh.V, atol=1e-6) and np.array_equal(Fn, mesh.F)):
-            # faces came back in another order: match them by their vertex positions
-            order = _match_faces(mesh.V[mesh.F], Vn[Fn])
-            corner = corner[order]
+            # faces came back reordered (and corners rotated): match them by position
+            face, order = _match_faces(mesh.V[mesh.F], Vn[Fn])
+            corner = np.take_along_axis(corner[face], order[:, :, None], axis=1)
         from .blender_methods import compact
         from ..loaders import weld
         return compact(mesh, weld(mesh.V)[0][mesh.F], corner)
 
 
-def _match_faces(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Index into B for each face of A (faces given as (m, 3, 3) corner positions, same winding)."""
-    def key(T):
-        r = np.round(T, 6).reshape(len(T), -1)
-        return r
-    ka, kb = key(A), key(B)
-    _, ia = np.unique(ka, axis=0, return_inverse=True)
-    ub, ib = np.unique(kb, axis=0, return_inverse=True)
-    ua = np.unique(ka, axis=0)
-    if len(ua) != len(ub) or not np.array_equal(ua, ub):
+def _match_faces(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Match faces ``B (m,3,3)`` (corner positions) to ``A (m,3,3)``: returns ``(face, corner)``
+    with ``B[face[f], corner[f, c]] ~ A[f, c]``; refuses a match that is not one-to-one."""
+    from scipy.spatial import cKDTree
+
+    scale = float(np.ptp(A.reshape(-1, 3), axis=0).max()) or 1.0
+    _, face = cKDTree(B.mean(axis=1)).query(A.mean(axis=1))
+    if len(np.unique(face)) != len(A):
+        raise MethodError("meshlab_changed_mesh", "returned faces do not match the input one to one")
+    d = np.linalg.norm(A[:, :, None, :] - B[face][:, None, :, :], axis=-1)  # (m, 3 input, 3 output)
+    corner = d.argmin(axis=2)
+    if d.min(axis=2).max() > 1e-5 * scale or (np.sort(corner, axis=1) != [0, 1, 2]).any():
         raise MethodError("meshlab_changed_mesh", "returned faces do not match the input")
-    first_b = np.empty(len(ub), dtype=np.int64)
-    first_b[ib] = np.arange(len(B))
-    return first_b[ia.reshape(-1)]
+    return face, corner
