@@ -24,7 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,10 +142,29 @@ def measure(mesh, raw, packed, seams: np.ndarray | None, artist=None) -> dict[st
     return values
 
 
-def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path) -> tuple[str, list[dict]]:
-    """Unwrap one mesh in a worker, pack, measure; returns (status, rows) and writes them."""
+def pack_and_measure(path: str, UV, FUV, seams, pk: PackSettings, compare: bool):
+    """Pack and measure one result; runs in a trusted process of the evaluation's own pool (Blender's
+    packer is not thread-safe, and this keeps metrics off the orchestrating threads' GIL).
+
+    ``compare``: the method kept the artist's charts, so the artist-similarity proxies apply.
+    Returns ``(values, packed UV, packed FUV)``.
+    """
     from .mesh import Mesh
 
+    mesh = load_mesh(Path(path))
+    raw = Mesh(mesh.V, mesh.F, UV, FUV, name=mesh.name)
+    packed, pack_s = pack(raw, pk)
+    t0 = time.perf_counter()
+    compare = compare and mesh.has_uv
+    values = measure(mesh, raw, packed, seams if compare else None, artist=mesh if compare else None)
+    values["metrics_seconds"] = time.perf_counter() - t0
+    values["pack_seconds"] = pack_s
+    return values, packed.UV, packed.FUV
+
+
+def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path, measurer) -> tuple[str, list[dict]]:
+    """Unwrap one mesh in a worker, then pack and measure it in ``measurer`` (a process pool);
+    returns (status, rows) and writes them."""
     pk = cfg.pack or PackSettings(packer=cfg.benchmark.packer)
     key = fingerprint(cfg.key(method_info.version))
     base = {"method": cfg.method, "method_version": method_info.version, "benchmark": cfg.benchmark.name,
@@ -163,25 +182,18 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path)
                  "detail": res.get("detail", ""), "seam_provider": cfg.seams}]
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
-    mesh = load_mesh(path)
-    raw = Mesh(mesh.V, mesh.F, arrays["UV"], arrays["FUV"], name=bm.name)
-    seams = arrays["seams"]
     try:
-        packed, pack_s = pack(raw, pk)
+        out = measurer.submit(pack_and_measure, str(path), arrays["UV"], arrays["FUV"], arrays["seams"], pk,
+                              method_info.needs_seams and cfg.benchmark.protocol == "given_seams").result()
     except Exception as exc:  # a layout the packer cannot take is the method's failure to report
         rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": "pack_failed",
                  "detail": f"{type(exc).__name__}: {exc}"[:300], "seam_provider": res["seam_provider"]}]
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
-    t0 = time.perf_counter()
-    # the artist-similarity proxies compare chart by chart: only for methods that kept the artist's charts
-    compare = cfg.benchmark.protocol == "given_seams" and method_info.needs_seams and mesh.has_uv
-    values = measure(mesh, raw, packed, seams if compare else None, artist=mesh if compare else None)
-    values["metrics_seconds"] = time.perf_counter() - t0
-    values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"],
-                  pack_seconds=pack_s)
-    np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", UV=raw.UV, FUV=raw.FUV, UV_packed=packed.UV,
-                        FUV_packed=packed.FUV, seams=seams)
+    values, packed_uv, packed_fuv = out
+    values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"])
+    np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", UV=arrays["UV"], FUV=arrays["FUV"], UV_packed=packed_uv,
+                        FUV_packed=packed_fuv, seams=arrays["seams"])
     rows = [{**base, "metric": k, "value": float(v), "status": "ok", "reason": "", "detail": "",
              "seam_provider": res["seam_provider"]} for k, v in values.items()]
     write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
@@ -239,8 +251,12 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
     t0 = time.perf_counter()
     counts = {"ok": 0, "failed": 0, "skipped": len(cfg.benchmark.meshes) - len(todo)}
     bar = tqdm(total=len(todo), desc=f"{cfg.method} on {cfg.benchmark.name}", unit="mesh", disable=not progress)
-    with ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as pool:
-        for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, folder), todo):
+    import multiprocessing
+
+    n = max(1, cfg.jobs)
+    with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as measurer, \
+            ThreadPoolExecutor(max_workers=n) as pool:
+        for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, folder, measurer), todo):
             counts[status] += 1
             bar.update(1)
     bar.close()

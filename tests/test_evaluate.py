@@ -148,3 +148,16 @@ def test_retry_failed_recomputes_only_failures(folder, tmp_path):
     assert rec["counts"] == {"ok": 0, "failed": 0, "skipped": 2}
     rec, _ = run(folder, tmp_path, "tests.plugins:NaNs", retry_failed=("nan_uv",))
     assert rec["counts"] == {"ok": 0, "failed": 2, "skipped": 0}
+
+
+def test_two_jobs_with_blenders_packer_exit_cleanly(folder, tmp_path):
+    """Blender's packer is not thread-safe: two jobs used to crash the evaluating process."""
+    import subprocess
+    for k in range(4):
+        save(bent_strip(8 + k, 3), tmp_path / "m" / f"s{k}.glb")
+    proc = subprocess.run([sys.executable, "-m", "artuv_bench.cli", "evaluate", "--method", "igl-lscm",
+                           "--benchmark", "custom", "--folder", str(tmp_path / "m"), "--protocol", "given_seams",
+                           "--packer", "blender-concave", "--jobs", "2", "--out", str(tmp_path / "r"), "--quiet"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "4 ok, 0 failed" in proc.stdout
