@@ -117,7 +117,7 @@ def artuv(n: int = 100) -> Benchmark:
     return Benchmark(
         "artuv", f"1-n{n}", "given_seams", "distortion", meshes,
         f"{n} artist-UV base meshes chosen by a salted content hash; the artist's UV islands are the charts",
-        packer="blender-concave", reported_metrics=("distortion", "utilization", "artist_level"),
+        packer="xatlas", reported_metrics=("distortion", "utilization", "artist_level"),
         extra={"split_salt": SPLIT_SALT})
 
 

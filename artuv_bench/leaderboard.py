@@ -53,8 +53,10 @@ DIFFERENCES = {
         "Test set: 100 CC0 base meshes with artist UVs chosen by a salted content hash, not the paper's "
         "(unreleased) ArtUV-200K test models; mesh units differ, so `distortion` is not comparable with the "
         "paper's column (use `distortion_scale_free` between methods).",
-        "Packing: Blender's CONCAVE `pack_islands` with rotation for every method (the paper used "
-        "UVPackMaster, tighter still), so utilization is lower across the board.",
+        "Packing: xatlas's pack-only mode (1024 texels, padding 2, rotation) for every method; the paper "
+        "used UVPackMaster, which is much tighter, so utilization is lower across the board. Blender's "
+        "CONCAVE packer (`--packer blender-concave`) was tighter here too (58.7% vs 45.9% on 11 meshes) but "
+        "took 6.7 s per mesh on average (up to 36 s) against xatlas's 0.03 s.",
         "Artist-level: the paper ran a user study; we cannot. `ssim_artist`, `l1_artist`, `rectangularity` "
         "and `boundary_axis_alignment` are measurable proxies, not the study's score.",
         "Maya and 3DsMax are not available here; their rows (and ArtUV's) are the paper's.",
