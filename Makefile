@@ -34,8 +34,10 @@ EVAL := $(BIN)/artuv-bench evaluate --out results --jobs 2 --quiet
 
 # Every built-in method on both benchmarks over the data root, then the published tables.
 # Failures of a method on a mesh are results (failure rows), not errors of this target.
+# meshlab-voronoi is left out on artuv: on its base meshes it ran for minutes without finishing
+# (each would take the 600 s timeout: hours for 100 meshes); run it by hand with a short --timeout.
 leaderboards: $(STAMP)
 	@test -n "$(ARTUV_BENCH_DATA)" || { echo "set ARTUV_BENCH_DATA (or run artuv-bench download all)"; exit 1; }
 	for m in $(METHODS); do $(EVAL) --method $$m --benchmark fam || true; done
-	for m in $(METHODS) artist; do $(EVAL) --method $$m --benchmark artuv || true; done
+	for m in $(filter-out meshlab-voronoi,$(METHODS)) artist; do $(EVAL) --method $$m --benchmark artuv || true; done
 	$(BIN)/artuv-bench leaderboard --results results --out leaderboards

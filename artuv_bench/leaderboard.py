@@ -59,7 +59,10 @@ DIFFERENCES = {
         "took 6.7 s per mesh on average (up to 36 s) against xatlas's 0.03 s.",
         "Artist-level: the paper ran a user study; we cannot. `ssim_artist`, `l1_artist`, `rectangularity` "
         "and `boundary_axis_alignment` are measurable proxies, not the study's score.",
-        "Maya and 3DsMax are not available here; their rows (and ArtUV's) are the paper's.",
+        "Maya and 3DsMax are not available here; their rows (and ArtUV's) are the paper's. "
+        "meshlab-voronoi is not in this table: on these small multi-part meshes it ran for minutes per mesh "
+        "without finishing (the first five all passed 2 minutes), so a full run would take hours at the "
+        "600 s timeout.",
     ],
 }
 MISSING = "–"
