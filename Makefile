@@ -25,6 +25,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_curate.py
+	$(BIN)/python benchmarks/bench_evaluate.py
 
 clean:
 	rm -rf runs .pytest_cache
