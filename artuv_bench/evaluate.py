@@ -200,7 +200,8 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path,
     return "ok", rows
 
 
-def _git_commit() -> str:
+def git_commit() -> str:
+    """The checkout's commit (empty when not a git checkout)."""
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
                               text=True, timeout=5).stdout.strip()
@@ -265,7 +266,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
         "started": started, "seconds": time.perf_counter() - t0, "method": info.as_dict(),
         "benchmark": cfg.benchmark.summary(), "config": cfg.key(info.version), "config_fingerprint": key,
         "results": str(folder), "counts": counts, "packer": pk.as_dict(), "timeout_s": cfg.timeout,
-        "memory_mb": cfg.memory_mb, "jobs": cfg.jobs, "versions": _versions(), "git_commit": _git_commit(),
+        "memory_mb": cfg.memory_mb, "jobs": cfg.jobs, "versions": _versions(), "git_commit": git_commit(),
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count()},
         "command": " ".join(sys.argv) if sys.argv and "artuv-bench" in sys.argv[0] else "",

@@ -113,7 +113,7 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
     e10, e11, e12 = A1 == B0, A1 == B1, A1 == B2
     e20, e21, e22 = A2 == B0, A2 == B1, A2 == B2
     mA0, mA1, mA2 = e00 | e01 | e02, e10 | e11 | e12, e20 | e21 | e22
-    mB0, mB1, mB2 = e00 | e10 | e20, e01 | e11 | e21, e02 | e12 | e22
+    mB0, mB1 = e00 | e10 | e20, e01 | e11 | e21
     ns = mA0.view(np.int8) + mA1.view(np.int8) + mA2.view(np.int8)
     out = np.zeros(len(a), dtype=bool)
 

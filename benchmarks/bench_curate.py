@@ -11,7 +11,6 @@ import argparse
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -80,11 +79,8 @@ def main() -> int:
         f"- Wall time, 1 job: {wall1:.1f} s; 2 jobs: {wall2:.1f} s; **speed-up {wall1 / wall2:.2f}x** (aim: at least 1.7x).",
         f"- Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}.",
     ]
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                                text=True).stdout.strip()
-    except OSError:
-        commit = "?"
+    from artuv_bench.evaluate import git_commit
+    commit = git_commit()[:7] or "?"
     cmd = "python benchmarks/bench_curate.py" + (f" --limit {args.limit}" if args.limit else "")
     body = "\n".join(lines) + f"\n\nCommand: `{cmd}` (commit {commit}, {time.strftime('%Y-%m-%d')})."
     print(body)

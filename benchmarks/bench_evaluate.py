@@ -67,10 +67,8 @@ def main() -> int:
     for method, g in piv.groupby(level=0):
         u, s_, p, m = g.runtime_s.sum(), g.get("seam_seconds", pd.Series([0])).sum(), g.pack_seconds.sum(), g.metrics_seconds.sum()
         lines.append(f"| {method} | {len(g)} | {u:.1f} | {s_:.1f} | {p:.1f} | {m:.1f} | {100 * m / max(u + s_, 1e-9):.0f}% |")
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    except OSError:
-        commit = "?"
+    from artuv_bench.evaluate import git_commit
+    commit = git_commit()[:7] or "?"
     body = "\n".join(lines) + (f"\n\nCommand: `python benchmarks/bench_evaluate.py` over the results of "
                                f"`make leaderboards` (commit {commit}, {time.strftime('%Y-%m-%d')}). The worker "
                                "process start (Python, bpy import, mesh load) is not in either figure.")

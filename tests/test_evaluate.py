@@ -1,5 +1,4 @@
 """Evaluation end to end on a custom benchmark built in code: results, skipping, containment."""
-import json
 import sys
 import textwrap
 

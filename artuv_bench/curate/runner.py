@@ -14,7 +14,6 @@ import shutil
 import time
 from pathlib import Path
 
-import pyarrow as pa
 
 from .. import __version__
 from ..config import fingerprint
