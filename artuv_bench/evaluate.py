@@ -129,7 +129,7 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
     return (float(np.mean(ssims)) if ssims else float("nan"), float(np.mean(l1s)) if l1s else float("nan"))
 
 
-def measure(mesh, raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
+def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
     """Metrics of one result: on the layout as returned, except :data:`PACKED` (on the packed layout)."""
     from .metrics import compute_metrics
 
@@ -156,17 +156,17 @@ def pack_and_measure(path: str, UV, FUV, seams, pk: PackSettings, compare: bool)
     packed, pack_s = pack(raw, pk)
     t0 = time.perf_counter()
     compare = compare and mesh.has_uv
-    values = measure(mesh, raw, packed, seams if compare else None, artist=mesh if compare else None)
+    values = measure(raw, packed, seams if compare else None, artist=mesh if compare else None)
     values["metrics_seconds"] = time.perf_counter() - t0
     values["pack_seconds"] = pack_s
     return values, packed.UV, packed.FUV
 
 
-def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, folder: Path, measurer) -> tuple[str, list[dict]]:
+def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, folder: Path,
+                  measurer) -> tuple[str, list[dict]]:
     """Unwrap one mesh in a worker, then pack and measure it in ``measurer`` (a process pool);
     returns (status, rows) and writes them."""
     pk = cfg.pack or PackSettings(packer=cfg.benchmark.packer)
-    key = fingerprint(cfg.key(method_info.version))
     base = {"method": cfg.method, "method_version": method_info.version, "benchmark": cfg.benchmark.name,
             "benchmark_version": cfg.benchmark.version, "mesh": bm.name, "packer": pk.packer, "config": key}
     (folder / "_uv").mkdir(parents=True, exist_ok=True)
@@ -257,7 +257,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
     n = max(1, cfg.jobs)
     with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as measurer, \
             ThreadPoolExecutor(max_workers=n) as pool:
-        for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, folder, measurer), todo):
+        for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, key, folder, measurer), todo):
             counts[status] += 1
             bar.update(1)
     bar.close()

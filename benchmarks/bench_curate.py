@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 from artuv_bench.config import PIPELINES, load_config  # noqa: E402
 from artuv_bench.curate import runner  # noqa: E402
-from artuv_bench.perfdoc import update_section  # noqa: E402
+from artuv_bench.perfdoc import publish  # noqa: E402
 
 
 def run(source: Path, manifest: Path | None, jobs: int, cfg: dict, out: Path) -> tuple[float, dict]:
@@ -79,13 +79,8 @@ def main() -> int:
         f"- Wall time, 1 job: {wall1:.1f} s; 2 jobs: {wall2:.1f} s; **speed-up {wall1 / wall2:.2f}x** (aim: at least 1.7x).",
         f"- Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}.",
     ]
-    from artuv_bench.evaluate import git_commit
-    commit = git_commit()[:7] or "?"
     cmd = "python benchmarks/bench_curate.py" + (f" --limit {args.limit}" if args.limit else "")
-    body = "\n".join(lines) + f"\n\nCommand: `{cmd}` (commit {commit}, {time.strftime('%Y-%m-%d')})."
-    print(body)
-    if args.write:
-        update_section(Path(args.write), "curation", "Curation (`artuv-bench curate`)", body)
+    publish(args.write, "curation", "Curation (`artuv-bench curate`)", "\n".join(lines), f"`{cmd}`")
     return 0
 
 

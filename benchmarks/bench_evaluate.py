@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -20,7 +19,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from artuv_bench.perfdoc import update_section  # noqa: E402
+from artuv_bench.perfdoc import publish  # noqa: E402
 
 METHODS = ["xatlas", "blender-smart", "blender-angle", "blender-conformal", "blender-minstretch", "igl-lscm",
            "igl-slim", "meshlab-voronoi"]
@@ -67,14 +66,9 @@ def main() -> int:
     for method, g in piv.groupby(level=0):
         u, s_, p, m = g.runtime_s.sum(), g.get("seam_seconds", pd.Series([0])).sum(), g.pack_seconds.sum(), g.metrics_seconds.sum()
         lines.append(f"| {method} | {len(g)} | {u:.1f} | {s_:.1f} | {p:.1f} | {m:.1f} | {100 * m / max(u + s_, 1e-9):.0f}% |")
-    from artuv_bench.evaluate import git_commit
-    commit = git_commit()[:7] or "?"
-    body = "\n".join(lines) + (f"\n\nCommand: `python benchmarks/bench_evaluate.py` over the results of "
-                               f"`make leaderboards` (commit {commit}, {time.strftime('%Y-%m-%d')}). The worker "
-                               "process start (Python, bpy import, mesh load) is not in either figure.")
-    print(body)
-    if args.write:
-        update_section(Path(args.write), "evaluation", "Evaluation (`artuv-bench evaluate`)", body)
+    lines += ["", "The worker process start (Python, bpy import, mesh load) is not in either figure."]
+    publish(args.write, "evaluation", "Evaluation (`artuv-bench evaluate`)", "\n".join(lines),
+            "`python benchmarks/bench_evaluate.py` over the results of `make leaderboards`")
     return 0
 
 
