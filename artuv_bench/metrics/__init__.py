@@ -14,6 +14,8 @@ Families (modules, imported only when used):
 ``packing``          utilization of the unit square
 ``seams``            fragments (island count), seam length
 ``neatness``         proxies for "artist-level": boundary axis alignment, rectangularity
+``seam_quality``     predicted seams against reference seams (precision, recall, F1, charts); it
+                     compares seam sets, not layouts, so it is not in :data:`METRICS`
 
 Which faces count (the same rule everywhere):
 
