@@ -4,6 +4,16 @@ The parent sets the timeout; here we set the memory limit (``RLIMIT_AS``), load
 the mesh, find its charts, run the method and write an ``.npz`` with the UVs, the
 charts, the unwrap time and the peak memory, or a JSON error with a reason.  A
 crash or a kill leaves neither, and the parent reports it.
+
+Trusted work comes first (loading the mesh, computing or reading the seams and
+writing the shared seam cache); then :func:`artuv_bench.sandbox.contain` restricts
+the process to writing in the folder of ``task["out"]`` (the parent's temp folder),
+and only then is the method's module imported.  A write outside is refused and
+becomes the failure reason ``sandbox_write_refused``.
+
+``python -m artuv_bench.worker --info TASK.json`` reads a method's ``info`` the same
+way (contained before the import), so the parent never imports plugin code; see
+:func:`run_worker`.
 """
 from __future__ import annotations
 
@@ -43,7 +53,7 @@ def _cached_seams(task: dict, provider: str, mesh, provide):
     t0 = time.perf_counter()
     seams = provide(provider, mesh)
     seconds = time.perf_counter() - t0
-    if path is not None:
+    if path is not None and not task.get("seam_cache_readonly"):
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
         np.savez(tmp, seams=seams, seconds=seconds)
@@ -51,19 +61,42 @@ def _cached_seams(task: dict, provider: str, mesh, provide):
     return seams, seconds
 
 
+def _provider(task: dict, needs_seams: bool) -> str:
+    from .seams import DEFAULT_FULL
+    if not needs_seams:  # full methods cut for themselves, on either protocol
+        return ""
+    return "artist" if task["protocol"] == "given_seams" else (task.get("seams") or DEFAULT_FULL)
+
+
+def _contain(task: dict) -> dict:
+    from . import sandbox
+    return sandbox.contain(Path(task["out"]).parent)
+
+
 def run_task(task: dict) -> dict:
     from .benchmarks import load_mesh
-    from .methods import MethodError, get_method
-    from .seams import DEFAULT_FULL, provide
+    from .methods import BUILTIN, MethodError, get_method
+    from .seams import provide
 
     mesh = load_mesh(Path(task["mesh_path"]))
     options = dict(task.get("options") or {})
-    method = get_method(task["method"], **options)
+    # whether the method needs seams, known before its code runs: the parent read its info
+    needs = task.get("needs_seams")
+    if needs is None and task["method"] in BUILTIN:
+        needs = BUILTIN[task["method"]].needs_seams
     labels, provider, seam_seconds = None, "", 0.0
-    if method.info.needs_seams:  # full methods cut for themselves, on either protocol
-        provider = "artist" if task["protocol"] == "given_seams" else (task.get("seams") or DEFAULT_FULL)
-    if provider:
+    if needs:
+        provider = _provider(task, True)
         labels, seam_seconds = _cached_seams(task, provider, mesh, provide)
+    containment = _contain(task)
+    method = get_method(task["method"], **options)  # the method's code runs from here on, contained
+    if needs is None:  # undeclared: seams computed now, inside the sandbox, and never written to the cache
+        provider = _provider(task, bool(method.info.needs_seams))
+        if provider:
+            labels, seam_seconds = _cached_seams({**task, "seam_cache_readonly": True}, provider, mesh, provide)
+    elif bool(method.info.needs_seams) != bool(needs):
+        raise MethodError("info_changed", f"needs_seams is {method.info.needs_seams} here but was {needs} "
+                                          "when the evaluation read the method's info")
     # the method sees the mesh without its UVs unless it is the artist method
     given = mesh if task["method"] == "artist" else type(mesh)(mesh.V, mesh.F, name=mesh.name)
     t0 = time.perf_counter()
@@ -82,30 +115,97 @@ def run_task(task: dict) -> dict:
                         seams=labels if labels is not None else np.zeros((0, 2), np.int64))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {"ok": True, "seconds": seconds, "cpu_seconds": cpu, "seam_seconds": seam_seconds,
-            "seam_provider": provider, "peak_memory_mb": peak,
-            "info": {k: v for k, v in vars(method).items() if isinstance(v, (int, float, str, bool))}}
+            "seam_provider": provider, "peak_memory_mb": peak, "containment": containment["mechanism"],
+            "info": {k: v for k, v in vars(method).items() if isinstance(v, (int, float, str, bool))},
+            "stats": {str(k): float(v) for k, v in (getattr(method, "stats", None) or {}).items()
+                      if isinstance(v, (int, float)) and not isinstance(v, bool)}}
+
+
+INFO_FIELDS = {"name": str, "version": str, "needs_seams": bool, "reference": str, "license": str,
+               "description": str, "loader": str}
+
+
+def read_info(task: dict) -> dict:
+    """The method's info as plain JSON values, read after containment (``--info`` mode)."""
+    from .methods import MethodError, get_method
+
+    containment = _contain(task)
+    info = get_method(task["method"], **dict(task.get("options") or {})).info
+    out = {}
+    for field, kind in INFO_FIELDS.items():
+        value = getattr(info, field, "" if kind is str else None)
+        if not isinstance(value, kind):
+            raise MethodError("bad_info", f"info.{field} is {type(value).__name__}, not {kind.__name__}")
+        out[field] = value
+    return {"ok": True, "info": out, "containment": containment["mechanism"]}
+
+
+def _failure(exc: BaseException, task: dict) -> dict:
+    from . import sandbox
+    from .methods import MethodError
+
+    refused = sandbox.refused(exc)  # also when the method wrapped the refusal in an exception of its own
+    if refused:
+        return {"ok": False, "reason": refused[0], "detail": refused[1], "traceback": traceback.format_exc()[-2000:]}
+    if isinstance(exc, MethodError):
+        return {"ok": False, "reason": exc.reason, "detail": exc.detail}
+    if isinstance(exc, MemoryError):
+        return {"ok": False, "reason": "memory_limit", "detail": f"over {task.get('memory_mb')} MB"}
+    return {"ok": False, "reason": "exception", "detail": f"{type(exc).__name__}: {exc}"[:500],
+            "traceback": traceback.format_exc()[-2000:]}
 
 
 def main(argv: list[str]) -> int:
-    task_path = Path(argv[1])
+    info_mode = len(argv) > 2 and argv[1] == "--info"
+    task_path = Path(argv[-1])
     task = json.loads(task_path.read_text())
     _limit_memory(int(task.get("memory_mb", 0)))
     result_path = Path(task["out"]).with_suffix(".json")
     try:
-        from .methods import MethodError
         try:
-            result = run_task(task)
-        except MethodError as exc:
-            result = {"ok": False, "reason": exc.reason, "detail": exc.detail}
-        except MemoryError:
-            result = {"ok": False, "reason": "memory_limit", "detail": f"over {task.get('memory_mb')} MB"}
-        except Exception as exc:
-            result = {"ok": False, "reason": "exception",
-                      "detail": f"{type(exc).__name__}: {exc}"[:500], "traceback": traceback.format_exc()[-2000:]}
+            result = read_info(task) if info_mode else run_task(task)
+        except BaseException as exc:  # noqa: BLE001 - every failure (SystemExit from a plugin too) is reported
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            result = _failure(exc, task)
     except MemoryError:
         result = {"ok": False, "reason": "memory_limit", "detail": f"over {task.get('memory_mb')} MB"}
     result_path.write_text(json.dumps(result))
     return 0
+
+
+def run_worker(task: dict, timeout: float, info: bool = False) -> dict:
+    """Parent side: run a worker on ``task`` (its ``out`` lies in a temp folder of the caller's) and
+    return its result, or the failure (``timeout``: the process group is killed; ``crashed``;
+    ``memory_limit``) when it left none."""
+    import os
+    import signal
+    import subprocess
+
+    tpath = Path(task["out"]).with_suffix(".task.json")
+    tpath.write_text(json.dumps(task))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parent.parent),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    argv = [sys.executable, "-m", "artuv_bench.worker"] + (["--info"] if info else []) + [str(tpath)]
+    proc = subprocess.Popen(argv, cwd=Path(task["out"]).parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, env=env)
+    try:
+        _out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        return {"ok": False, "reason": "timeout", "detail": f"killed after {timeout:g} s"}
+    rpath = Path(task["out"]).with_suffix(".json")
+    if proc.returncode != 0 or not rpath.is_file():
+        sig = -proc.returncode if proc.returncode and proc.returncode < 0 else 0
+        what = f"killed by signal {signal.Signals(sig).name}" if sig else f"exit code {proc.returncode}"
+        tail = err.decode(errors="replace").strip().splitlines()[-3:]
+        reason = "memory_limit" if b"MemoryError" in err else "crashed"
+        return {"ok": False, "reason": reason, "detail": f"{what}: {' | '.join(tail)}"[:500]}
+    try:
+        return json.loads(rpath.read_text())
+    except ValueError:
+        return {"ok": False, "reason": "crashed", "detail": "the worker left an unreadable result"}
 
 
 if __name__ == "__main__":

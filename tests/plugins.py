@@ -58,3 +58,41 @@ class Hog:
         blocks = []
         while True:
             blocks.append(np.ones(50_000_000))  # 400 MB at a time until the limit stops it
+
+
+def _planar(mesh):
+    return Planar().unwrap(mesh)
+
+
+class WritesOutside:
+    """Writes to ``$ARTUV_TEST_OUTSIDE`` (a path outside its temp folder) while unwrapping."""
+    info = _info("writes-outside")
+
+    def unwrap(self, mesh, seams=None):
+        with open(os.environ["ARTUV_TEST_OUTSIDE"], "w") as f:
+            f.write("escaped")
+        return _planar(mesh)
+
+
+class WritesInside:
+    """Writes scratch files in its working folder and in tempfile's folder: both inside its temp folder."""
+    info = _info("writes-inside")
+
+    def unwrap(self, mesh, seams=None):
+        import tempfile
+        with open("scratch.txt", "w") as f:
+            f.write("fine")
+        with tempfile.TemporaryDirectory() as d, open(os.path.join(d, "x.bin"), "wb") as f:
+            f.write(b"\0" * 1024)
+        return _planar(mesh)
+
+
+class PhonesHome:
+    """Opens a TCP connection to ``$ARTUV_TEST_PORT`` on localhost."""
+    info = _info("phones-home")
+
+    def unwrap(self, mesh, seams=None):
+        import socket
+        with socket.create_connection(("127.0.0.1", int(os.environ["ARTUV_TEST_PORT"])), timeout=5):
+            pass
+        return _planar(mesh)

@@ -57,7 +57,7 @@ def test_registry_lists_every_builtin_once_with_metadata():
     infos = [m for m in method_infos() if m.name in BUILTIN]
     assert sorted(m.name for m in infos) == sorted(BUILTIN)
     assert {m.name for m in infos if m.needs_seams} == {
-        "blender-angle", "blender-conformal", "blender-minstretch", "igl-lscm", "igl-slim", "artist"}
+        "blender-angle", "blender-conformal", "blender-minstretch", "igl-lscm", "igl-slim", "artist", "artuv"}
     with pytest.raises(ValueError, match="unknown method"):
         get_method("no-such-method")
     assert get_method("tests.plugins:Planar").info.name == "planar"

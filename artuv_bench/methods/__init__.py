@@ -34,9 +34,17 @@ class MethodInfo:
     license: str
     description: str = ""
     loader: str = ""            # "module:factory" (built-ins) or the entry point's value
+    error: str = ""             # "reason: detail" when a plugin's info could not be read (see read_info)
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    def failure(self) -> dict | None:
+        """The failure every mesh gets when this info could not be read (a worker result), else None."""
+        if not self.error:
+            return None
+        reason, _, detail = self.error.partition(": ")
+        return {"ok": False, "reason": reason, "detail": f"the method's info could not be read: {detail}"[:500]}
 
 
 @runtime_checkable
@@ -80,6 +88,9 @@ BUILTIN: dict[str, MethodInfo] = {m.name: m for m in [
        "artuv_bench.methods.meshlab_method:VoronoiAtlas"),
     _m("artist", "1", True, "the mesh's own artist UVs (the paper's Artist-manual row)", "per mesh",
        "returns the input UVs unchanged", "artuv_bench.methods.artist:Artist"),
+    _m("artuv", "small-1", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
+       "Minimum Stretch per chart, then the ArtUV network (offsets), fold check per chart; --weights PATH",
+       "artuv_bench.models.artuv.method:ArtUV"),
     _m("cmd", "1", False, "any external command exchanging OBJ files", "per tool",
        "--cmd 'tool {input} {output}'", "artuv_bench.methods.external:ExternalCommand"),
 ]}
@@ -96,15 +107,53 @@ def plugins() -> dict[str, object]:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def method_infos() -> list[MethodInfo]:
-    """Every known method; plugins are loaded to read their metadata."""
+def read_info(name: str, options: dict | None = None, *, timeout: float = 60.0,
+              memory_mb: int = 16000) -> MethodInfo:
+    """A method's metadata without running its code here.
+
+    Built-ins come from :data:`BUILTIN`.  A plugin (entry point or ``module:factory``) is imported and
+    instantiated only in a contained worker (``python -m artuv_bench.worker --info``: memory limit,
+    timeout, writes confined to its temp folder).  Raises :class:`MethodError` with the worker's
+    reason (``sandbox_write_refused``, ``crashed``, ``timeout``, ``exception``, ``bad_info``...) when the
+    info cannot be read, and ``ValueError`` for an unknown name.
+    """
+    if name in BUILTIN:
+        return BUILTIN[name]
+    eps = plugins()
+    if name not in eps and ":" not in name:
+        known = ", ".join(sorted(set(BUILTIN) | set(eps)))
+        raise ValueError(f"unknown method {name!r}; known: {known} (or 'module:factory')")
+    import tempfile
+    from pathlib import Path
+
+    from ..worker import run_worker
+
+    with tempfile.TemporaryDirectory(prefix="artuv-info-") as tmp:
+        task = {"method": name, "options": options or {}, "memory_mb": memory_mb, "out": str(Path(tmp) / "info.npz")}
+        res = run_worker(task, timeout, info=True)
+    if not res.get("ok"):
+        raise MethodError(res.get("reason") or "crashed", res.get("detail", ""))
+    fields = dict(res["info"])
+    fields["loader"] = fields.get("loader") or (eps[name].value if name in eps else name)
+    return MethodInfo(**fields)
+
+
+def unreadable_info(name: str, exc: MethodError, loader: str = "") -> MethodInfo:
+    """The stand-in for a plugin whose info could not be read: every mesh becomes a failure row."""
+    return MethodInfo(name, "unreadable", False, f"plugin failed to load: {exc.reason}: {exc.detail}"[:300], "?",
+                      loader=loader or name, error=f"{exc.reason}: {exc.detail}")
+
+
+def method_infos(timeout: float = 60.0) -> list[MethodInfo]:
+    """Every known method; a plugin's metadata is read in a contained worker (:func:`read_info`), never
+    by importing it here, and a broken plugin is listed with its failure instead of stopping the list."""
     infos = list(BUILTIN.values())
     for name, ep in sorted(plugins().items()):
         if name not in BUILTIN:
             try:
-                infos.append(ep.load()().info)
-            except Exception as exc:  # a broken plugin is listed, not fatal
-                infos.append(MethodInfo(name, "?", False, f"plugin failed to load: {exc}", "?", loader=ep.value))
+                infos.append(read_info(name, timeout=timeout))
+            except MethodError as exc:
+                infos.append(unreadable_info(name, exc, ep.value))
     return infos
 
 

@@ -3,7 +3,9 @@
 The mesh goes out as OBJ (``v`` and ``f`` lines; with given seams, the mesh cut
 along them: vertices on seams are duplicated, one ``g chart_N`` group per chart)
 and must come back as OBJ with ``vt`` lines and ``f v/vt`` faces, the same faces
-in the same order.  The reader
+in the same order.  In the evaluation worker the command runs contained like the worker
+(Landlock is inherited): it may write only in its temp folder, and a failure that reports a refused
+write becomes ``sandbox_write_refused``.  The reader
 is our own, a few lines long: trimesh's OBJ loader re-indexes vertices, and the
 exchange must keep face order.
 """
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import sandbox
 from ..mesh import Mesh
 from . import BUILTIN, MethodError
 
@@ -87,9 +90,15 @@ class ExternalCommand:
                 proc = subprocess.run(argv, cwd=tmp, capture_output=True, text=True, timeout=self.timeout)
             except FileNotFoundError:
                 raise MethodError("cmd_not_found", argv[0]) from None
+            except PermissionError:
+                raise MethodError("cmd_not_executable", argv[0]) from None
             except subprocess.TimeoutExpired:
                 raise MethodError("timeout", f"the command ran over {self.timeout} s") from None
             if proc.returncode != 0:
+                if sandbox.refused_in_stderr(proc.returncode, proc.stderr):  # the child is contained like us
+                    raise MethodError(sandbox.WRITE_REFUSED, f"the command {sandbox.WRITE_REFUSED_TEXT} or was "
+                                      f"refused another operation: exit {proc.returncode}: "
+                                      f"{proc.stderr.strip()[-300:]}")
                 raise MethodError("cmd_failed", f"exit {proc.returncode}: {proc.stderr.strip()[-300:]}")
             if not dst.is_file():
                 raise MethodError("bad_output", "the command wrote no output file")
