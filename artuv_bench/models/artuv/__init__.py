@@ -1,0 +1,1 @@
+"""The ArtUV parameterization network: features, model, losses, data, training and the method."""

@@ -1,0 +1,98 @@
+"""``artuv`` as a method: Minimum Stretch per chart, the network, a fold check, then the common packer.
+
+Per chart of the given seams (artist seams on the artuv benchmark, a seam provider's
+on fam): Blender's Minimum Stretch gives ``Q_i``; the network predicts ``Q_pred``;
+if ``Q_pred`` folds (any face's UV winding flips, or a face collapses) the chart
+falls back to ``Q_i``.  Charts over ``max_vertices`` (default 2000, four times the
+largest training island) keep ``Q_i`` too (out of the training distribution, and
+the attention is quadratic).  The counts are reported per mesh as run metrics
+(``artuv_refined_charts``, ``artuv_fallback_charts``, ``artuv_skipped_charts``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ...geometry import signed_areas_2d
+from ...methods import BUILTIN, MethodError
+
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent.parent / "data" / "models" / "artuv-small.pt"
+
+
+def predict_charts(net, charts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], batch_size: int = 32,
+                   device: str = "cpu") -> list[np.ndarray]:
+    """``Q_pred`` in each chart's own frame for ``charts = [(V, F, Q_i), ...]``."""
+    import torch
+
+    from .data import collate, to_graph
+    from .features import uncanonical_uv
+
+    out: list[np.ndarray] = []
+    with torch.no_grad():
+        for i in range(0, len(charts), batch_size):
+            built = [to_graph(V, F, Q) for V, F, Q in charts[i:i + batch_size]]
+            b = collate([g for g, _ in built]).to(device)
+            pred = net(b).double().cpu().numpy()
+            for k, (_, f) in enumerate(built):
+                p = pred[int(b.ptr[k]):int(b.ptr[k + 1])]
+                out.append(uncanonical_uv(p, f.uv_center, f.uv_scale, f.mirrored))
+    return out
+
+
+def folds(uv: np.ndarray, F: np.ndarray, reference: np.ndarray) -> bool:
+    """True when a face of ``uv`` has the opposite winding of the same face in ``reference``, or collapses."""
+    a, r = signed_areas_2d(uv, F), signed_areas_2d(reference, F)
+    scale = np.abs(a).mean() if len(a) else 0.0
+    return bool(len(a) and (not np.isfinite(a).all() or scale <= 0 or np.any(a * np.sign(r) <= 1e-9 * scale)))
+
+
+class ArtUV:
+    info = BUILTIN["artuv"]
+
+    def __init__(self, weights: str | None = None, max_vertices: int = 2000, iterations: int = 10,
+                 threads: int = 0):
+        self.weights = str(weights or DEFAULT_WEIGHTS)
+        self.max_vertices, self.iterations, self.threads = int(max_vertices), int(iterations), int(threads)
+        self.stats: dict[str, float] = {}
+
+    def _net(self):
+        from ..checkpoint import CheckpointError
+        from .train import model_from_checkpoint
+
+        if self.threads:
+            import torch
+            torch.set_num_threads(self.threads)
+        try:
+            net, _ = model_from_checkpoint(self.weights)
+        except CheckpointError as exc:
+            raise MethodError("bad_checkpoint", str(exc)) from None
+        return net
+
+    def unwrap(self, mesh, seams=None):
+        from ...methods.blender_methods import MinStretch
+        from ...methods.charts import assemble, layout_rows, split_charts
+
+        if seams is None:
+            raise MethodError("needs_seams", "artuv refines given charts; pass seams (or a seam provider on fam)")
+        net = self._net()
+        init = MinStretch(iterations=self.iterations).unwrap(mesh, seams)
+        charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
+        corner = init.UV[init.FUV]                         # (m, 3, 2)
+        q_init = []
+        for ch in charts:
+            q = np.zeros((len(ch.V), 2))
+            q[ch.F.reshape(-1)] = corner[ch.faces].reshape(-1, 2)
+            q_init.append(q)
+        todo = [k for k, ch in enumerate(charts) if 3 <= len(ch.V) <= self.max_vertices and len(ch.F) > 0]
+        preds = predict_charts(net, [(charts[k].V, charts[k].F, q_init[k]) for k in todo])
+        uvs = list(q_init)
+        fallback = 0
+        for k, p in zip(todo, preds):
+            if folds(p, charts[k].F, q_init[k]):
+                fallback += 1
+            else:
+                uvs[k] = p
+        self.stats = {"artuv_refined_charts": float(len(todo) - fallback), "artuv_fallback_charts": float(fallback),
+                      "artuv_skipped_charts": float(len(charts) - len(todo))}
+        return assemble(mesh, charts, layout_rows(uvs))

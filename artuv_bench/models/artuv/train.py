@@ -1,0 +1,290 @@
+"""Training the ArtUV network: ``artuv-bench train artuv --data CURATED --config small --out RUN``.
+
+Deterministic and resumable: the batch order of epoch ``e`` is a permutation drawn
+from ``seed + e`` and the augmentation of step ``s`` from ``seed, s``, so a run
+resumed from ``RUN/last.pt`` continues with exactly the batches (and, on the CPU,
+exactly the numbers) of an uninterrupted run.  Written to ``RUN``:
+
+* ``last.pt``: model, optimiser, step, config (a checkpoint loadable with
+  ``weights_only=True``), every ``ckpt_every`` steps and at the end;
+* ``model.pt``: the weights and config only (what ``--method artuv --weights`` loads);
+* ``log.csv``: every loss term per step; ``val.csv``: validation losses, and the
+  same losses of the initialisation (``Q_pred = Q_i``) for reference;
+* ``run.json``: data, split, budget and timing; ``loss_curves.png``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..checkpoint import load_checkpoint, save_checkpoint
+from .model import ArtUVConfig, ArtUVNet
+
+FORMAT = "artuv-bench/artuv-model"
+LOG_FIELDS = ["step", "epoch", "total", "recon", "silhouette", "distortion", "overlap", "flips", "lr", "seconds"]
+VAL_FIELDS = ["step", "total", "recon", "silhouette", "distortion", "overlap", "flips",
+              "init_total", "init_recon", "init_silhouette", "init_distortion", "init_flips"]
+
+
+@dataclass
+class TrainConfig:
+    data: str
+    out: str
+    model: str = "small"
+    steps: int = 3000
+    batch_size: int = 16
+    lr: float = 1e-3
+    weight_decay: float = 0.01
+    warmup: int = 100
+    seed: int = 0
+    val_fraction: float = 0.1
+    val_every: int = 100
+    ckpt_every: int = 250
+    pool: str = "dataset"
+    augment_rotation: bool = True
+    grad_clip: float = 1.0
+    device: str = "auto"
+    progress: bool = True
+    threads: int = 0                  # torch CPU threads (0: torch's default)
+    max_seconds: float = 0.0          # stop early (cleanly, with a checkpoint) after this wall time; 0: no limit
+    model_overrides: dict = field(default_factory=dict)
+
+
+def pick_device(name: str):
+    import torch
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def model_from_checkpoint(path, map_location="cpu") -> tuple[ArtUVNet, dict]:
+    """An :class:`ArtUVNet` with the weights of ``path`` (``model.pt`` or ``last.pt``)."""
+    from ..checkpoint import CheckpointError
+
+    state = load_checkpoint(path, map_location=map_location)
+    if state.get("format") != FORMAT or "model" not in state or "config" not in state:
+        raise CheckpointError(f"{path} is not an ArtUV checkpoint (format {state.get('format')!r}); "
+                              "pass a model.pt or last.pt written by `artuv-bench train artuv`")
+    net = ArtUVNet(ArtUVConfig.from_dict(state["config"]))
+    try:
+        net.load_state_dict(state["model"])
+    except (RuntimeError, KeyError) as exc:
+        raise CheckpointError(f"{path}: weights do not fit the ArtUV {state['config'].get('name')} config "
+                              f"({str(exc).splitlines()[0]})") from None
+    net.eval()
+    return net, state
+
+
+def _lr(step: int, cfg: TrainConfig) -> float:
+    if step < cfg.warmup:
+        return cfg.lr * (step + 1) / cfg.warmup
+    t = (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup)
+    return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, t))))
+
+
+def batch_indices(n: int, batch_size: int, seed: int, step: int, sizes: np.ndarray | None = None,
+                  bucket: int = 8) -> tuple[int, np.ndarray]:
+    """The epoch and the island indices of ``step``: a function of (seed, step) only.
+
+    With ``sizes``, each epoch's shuffled order is cut into runs of ``bucket`` batches,
+    each run sorted by island size (so a batch pads little: attention is quadratic in
+    the largest island of the batch), then the batches are shuffled again.
+    """
+    per_epoch = max(1, n // batch_size)
+    epoch, k = divmod(step, per_epoch)
+    rng = np.random.default_rng(seed + epoch)
+    perm = rng.permutation(n)[:per_epoch * batch_size] if n >= batch_size else rng.permutation(n)
+    if sizes is not None and len(perm) > batch_size:
+        run = bucket * batch_size
+        perm = np.concatenate([c[np.argsort(sizes[c], kind="stable")] for c in np.split(perm, range(run, len(perm), run))])
+        batches = perm.reshape(-1, batch_size)[rng.permutation(per_epoch)]
+        return epoch, batches[k]
+    return epoch, perm[k * batch_size:(k + 1) * batch_size]
+
+
+def _evaluate(net, graphs, mcfg, device, batch_size=32) -> dict:
+    import torch
+
+    from .data import collate
+    from .losses import batch_losses
+
+    sums: dict[str, float] = {}
+    n = 0
+    net.eval()
+    with torch.no_grad():
+        for i in range(0, len(graphs), batch_size):
+            b = collate(graphs[i:i + batch_size]).to(device)
+            for prefix, pred in (("", net(b)), ("init_", b.uv0)):
+                L = batch_losses(pred, b, mcfg)
+                k = b.num_graphs
+                for name, v in L.items():
+                    w = 1 if name == "flips" else k
+                    sums[prefix + name] = sums.get(prefix + name, 0.0) + float(v) * w
+            n += b.num_graphs
+    net.train()
+    return {k: (v if k.endswith("flips") else v / max(1, n)) for k, v in sums.items()}
+
+
+def train(cfg: TrainConfig) -> dict:
+    """Train (or resume) into ``cfg.out``; returns the run summary."""
+    import torch
+    from tqdm import tqdm
+
+    from ...config import fingerprint
+    from .data import collate, load_islands, rotate, split_train_val, to_graph
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    device = pick_device(cfg.device)
+    mcfg = ArtUVConfig.from_dict({**ArtUVConfig.named(cfg.model).as_dict(), **cfg.model_overrides})
+
+    islands = load_islands(cfg.data, pool=cfg.pool)
+    if not islands:
+        raise ValueError(f"no training islands in {cfg.data} (after excluding the artuv test objects)")
+    train_isl, val_isl = split_train_val(islands, cfg.val_fraction)
+    graphs = [to_graph(i.V, i.F, i.uv_init, i.uv_artist)[0] for i in train_isl]
+    val_graphs = [to_graph(i.V, i.F, i.uv_init, i.uv_artist)[0] for i in val_isl]
+    data_fp = fingerprint([i.island_id for i in islands], cfg.pool)
+    sizes = np.array([g.num_nodes for g in graphs])
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+
+    net = ArtUVNet(mcfg).to(device)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    step = 0
+    last = out / "last.pt"
+    if last.exists():
+        state = load_checkpoint(last, map_location=device)
+        if state.get("data_fingerprint") != data_fp or state.get("config") != mcfg.as_dict():
+            raise ValueError(f"{last} was written for other data or another model config; "
+                             "use a new --out folder (or delete it to start over)")
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        step = int(state["step"])
+    new_log = step == 0
+    logf = open(out / "log.csv", "w" if new_log else "a", newline="")
+    valf = open(out / "val.csv", "w" if new_log else "a", newline="")
+    log, vlog = csv.DictWriter(logf, LOG_FIELDS), csv.DictWriter(valf, VAL_FIELDS)
+    if new_log:
+        log.writeheader()
+        vlog.writeheader()
+    if step > 0:  # a resumed log keeps only the rows up to the checkpoint's step
+        _truncate_csv(out / "log.csv", logf, step, LOG_FIELDS)
+        _truncate_csv(out / "val.csv", valf, step, VAL_FIELDS)
+
+    def save(path: Path, with_optimizer: bool):
+        state = {"format": FORMAT, "version": 1, "config": mcfg.as_dict(), "model": net.state_dict(),
+                 "step": step, "seed": cfg.seed, "data_fingerprint": data_fp}
+        if with_optimizer:
+            state["optimizer"] = opt.state_dict()
+        save_checkpoint(path, state)
+
+    t_start = time.perf_counter()
+    bar = tqdm(total=cfg.steps, initial=step, disable=not cfg.progress, desc=f"artuv {cfg.model}")
+    net.train()
+    while step < cfg.steps:
+        t0 = time.perf_counter()
+        epoch, idx = batch_indices(len(graphs), cfg.batch_size, cfg.seed, step, sizes)
+        rng = np.random.default_rng([cfg.seed, step])
+        batch = [rotate(graphs[i], float(rng.uniform(0, 2 * np.pi))) if cfg.augment_rotation else graphs[i]
+                 for i in idx]
+        b = collate(batch).to(device)
+        for g in opt.param_groups:
+            g["lr"] = _lr(step, cfg)
+        from .losses import batch_losses
+        L = batch_losses(net(b), b, mcfg)
+        opt.zero_grad(set_to_none=True)
+        L["total"].backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+        opt.step()
+        step += 1
+        log.writerow({"step": step, "epoch": epoch, **{k: f"{float(L[k]):.6g}" for k in
+                      ("total", "recon", "silhouette", "distortion", "overlap", "flips")},
+                      "lr": f"{_lr(step - 1, cfg):.3g}", "seconds": f"{time.perf_counter() - t0:.4f}"})
+        bar.update(1)
+        bar.set_postfix(loss=f"{float(L['total']):.4f}", recon=f"{float(L['recon']):.4f}")
+        if val_graphs and (step % cfg.val_every == 0 or step == cfg.steps):
+            v = _evaluate(net, val_graphs, mcfg, device)
+            vlog.writerow({"step": step, **{k: f"{v[k]:.6g}" for k in VAL_FIELDS if k != "step"}})
+            valf.flush()
+        if step % cfg.ckpt_every == 0:
+            logf.flush()
+            save(last, True)
+        if cfg.max_seconds and time.perf_counter() - t_start > cfg.max_seconds:
+            break
+    bar.close()
+    logf.close()
+    valf.close()
+    save(last, True)
+    save(out / "model.pt", False)
+    summary = {
+        "model": mcfg.as_dict(), "train": {k: v for k, v in vars(cfg).items()}, "steps_done": step,
+        "parameters": net.n_parameters(), "device": str(device), "machine": platform.machine(),
+        "torch": torch.__version__, "data_fingerprint": data_fp,
+        "n_islands": len(islands), "n_train": len(train_isl), "n_val": len(val_isl),
+        "n_train_objects": len({i.object_sha256 for i in train_isl}),
+        "n_val_objects": len({i.object_sha256 for i in val_isl}),
+        "excluded_test_objects": "every artuv benchmark test object (asserted in data.load_islands)",
+        "seconds_this_session": time.perf_counter() - t_start,
+    }
+    (out / "run.json").write_text(json.dumps(summary, indent=2, default=str))
+    try:
+        plot_curves(out)
+    except Exception as exc:  # a plot never fails a finished training run
+        print(f"loss curves not plotted: {exc}")
+    return summary
+
+
+def _truncate_csv(path: Path, handle, step: int, fields: list[str]) -> None:
+    """Drop rows after ``step`` (written after the last checkpoint of an interrupted run)."""
+    handle.flush()
+    rows = list(csv.DictReader(open(path)))
+    keep = [r for r in rows if int(r["step"]) <= step]
+    if len(keep) != len(rows):
+        handle.seek(0)
+        handle.truncate()
+        w = csv.DictWriter(handle, fields)
+        w.writeheader()
+        w.writerows(keep)
+        handle.flush()
+
+
+def plot_curves(run: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    log = pd.read_csv(run / "log.csv")
+    val = pd.read_csv(run / "val.csv") if (run / "val.csv").stat().st_size > 0 else None
+    terms = ["total", "recon", "silhouette", "distortion", "overlap", "flips"]
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5))
+    w = max(1, len(log) // 50)
+    for ax, t in zip(axes.flat, terms):
+        ax.plot(log["step"], log[t].rolling(w, min_periods=1).mean(), label=f"train (mean of {w})", lw=1)
+        if val is not None and len(val) and t in val:
+            ax.plot(val["step"], val[t], "o-", ms=3, label="validation")
+            if f"init_{t}" in val:
+                ax.axhline(val[f"init_{t}"].iloc[-1], color="gray", ls="--", lw=1, label="validation, Q_i (init)")
+        ax.set_title(t)
+        ax.set_xlabel("step")
+        if t != "flips":
+            ax.set_yscale("log")
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(f"ArtUV training: {run.name}")
+    fig.tight_layout()
+    path = run / "loss_curves.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

@@ -1,0 +1,350 @@
+"""The ArtUV network: features, Horn alignment, each loss on hand-computable cases, shapes and
+gradients for both configs, overfitting one island, exact resume, safe checkpoints, the method."""
+import math
+import pickle
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from artuv_bench.models.artuv import data as D
+from artuv_bench.models.artuv import losses as L
+from artuv_bench.models.artuv.features import aligned_target, canonical_uv, face_frames, island_features
+from artuv_bench.models.artuv.model import ArtUVConfig, ArtUVNet
+from artuv_bench.models.checkpoint import CheckpointError, save_checkpoint
+
+TINY = dict(branch_dims={"uv0": 8, "pos": 8, "normal": 4, "curv": 4, "deg": 4}, sage_layers=2, width=32,
+            enc_layers=1, heads=2, dec_layers=1, raster_resolution=16)
+
+
+def grid(n=5, bend=0.0):
+    """An n x n vertex grid on z = bend * x^2, with its flat layout as the UV."""
+    xs, ys = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    V = np.column_stack([xs.ravel(), ys.ravel(), bend * xs.ravel() ** 2])
+    F = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a, b, c, d = i * n + j, i * n + j + 1, (i + 1) * n + j, (i + 1) * n + j + 1
+            F += [[a, b, d], [a, d, c]]
+    return V, np.array(F), V[:, :2].copy()
+
+
+def rot(theta):
+    return np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
+
+
+def tiny_cfg():
+    return ArtUVConfig.from_dict({**ArtUVConfig.small().as_dict(), **TINY})
+
+
+# ---------- features and alignment ----------
+
+def test_canonical_uv_is_ccw_centred_area_one_and_invertible():
+    V, F, uv = grid()
+    uv = uv * [-3.0, 3.0] + 7.0                          # mirrored (clockwise), area 9
+    c, centre, scale, mirrored = canonical_uv(uv, F)
+    assert mirrored and scale == pytest.approx(3.0)
+    assert np.allclose(c.mean(axis=0), 0) and L.signed_areas(torch.tensor(c), torch.tensor(F)).sum() == \
+        pytest.approx(1.0)
+    from artuv_bench.models.artuv.features import uncanonical_uv
+    assert np.allclose(uncanonical_uv(c, centre, scale, mirrored), uv)
+
+
+def test_aligned_target_undoes_a_rotation_and_a_mirror():
+    V, F, uv = grid()
+    q = uv @ rot(0.3).T
+    # the artist UV is the same layout rotated by 1.1 rad, scaled and shifted: aligned into q's frame it is q
+    p = uv @ rot(1.4).T * 5 + [2, -1]
+    qc, *_ = canonical_uv(q, F)
+    assert np.allclose(aligned_target(q, p, F), qc, atol=1e-9)
+    # a mirrored artist island is matched by mirroring it back first
+    assert np.allclose(aligned_target(q, p * [-1, 1], F), qc, atol=1e-9)
+    # a genuinely different layout is not matched
+    assert not np.allclose(aligned_target(q, p * [2, 1], F), qc, atol=1e-3)
+
+
+def test_features_shapes_and_values():
+    V, F, uv = grid(4)
+    f = island_features(V * 10, F, uv)
+    n, m = len(V), len(F)
+    assert f.uv0.shape == (n, 2) and f.pos.shape == (n, 3) and f.normal.shape == (n, 3)
+    assert f.curv.shape == (n, 2) and f.deg.shape == (n, 1) and f.face_minv.shape == (m, 4)
+    assert f.face_area.sum() == pytest.approx(1.0, rel=1e-5)           # area-1 surface
+    # flat grid: no curvature inside; interior valence 6
+    interior = 5
+    assert abs(f.curv[interior, 0]) < 1e-5 and abs(f.curv[interior, 1]) < 1e-5
+    assert f.deg[interior, 0] == pytest.approx(1.0)
+    E = f.edge_index
+    assert E.shape == (2, 2 * (3 * 3 * 3 + 3 + 3))        # 33 edges of a 4x4 grid, both directions
+
+
+# ---------- losses ----------
+
+def test_recon_l1():
+    t = torch.zeros(4, 2)
+    assert float(L.recon_l1(t + 0.1, t)) == pytest.approx(0.1)
+    assert float(L.recon_l1(t + torch.tensor([0.3, -0.1]), t)) == pytest.approx(0.2)
+
+
+def test_distortion_zero_for_isometry_and_known_for_stretch():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]])
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    minv, area = face_frames(V, F)
+    args = (torch.tensor(F), torch.tensor(minv), torch.tensor(area))
+    iso = torch.tensor(V[:, :2] @ rot(0.7).T)
+    assert float(L.distortion(iso, *args)) == pytest.approx(0.0, abs=1e-5)
+    stretched = torch.tensor(V[:, :2] * [2.0, 1.0])         # s1 = 2, s2 = 1 on every face
+    assert float(L.distortion(stretched, *args)) == pytest.approx(1.0, abs=1e-5)
+    # area weighting: stretch only the first face's own vertex 0 region? use a uniform scale: s1 = s2
+    assert float(L.distortion(torch.tensor(V[:, :2] * 3.0), *args)) == pytest.approx(0.0, abs=1e-5)
+
+
+def test_flip_count_and_overlap_surrogate():
+    uv = torch.tensor([[0, 0], [1, 0], [0, 1], [1, 1.0]])
+    F = torch.tensor([[0, 1, 2], [1, 2, 3]])                # second face is clockwise: flipped, same area
+    assert int(L.flip_count(uv, F)) == 1
+    assert float(L.overlap_surrogate(uv, F)) == pytest.approx(1.0)
+    good = torch.tensor([[0, 1, 2], [1, 3, 2]])
+    assert int(L.flip_count(uv, good)) == 0 and float(L.overlap_surrogate(uv, good)) == 0.0
+
+
+def test_soft_silhouette_covers_the_square_and_has_gradients():
+    uv = torch.tensor([[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]], requires_grad=True)
+    F = torch.tensor([[0, 1, 2], [1, 3, 2]])
+    img = L.soft_silhouette(uv, F, torch.zeros(2), torch.tensor(1.0), resolution=32, sigma_px=0.3)
+    assert img.shape == (32, 32)
+    assert float(img[10, 10]) > 0.99 and float(img[2, 2]) < 0.01   # away from the inner diagonal edge
+    assert float(img.sum()) == pytest.approx(0.25 * 32 * 32, rel=0.03)   # the square's area in pixels
+    img.sum().backward()
+    assert uv.grad is not None and uv.grad.abs().sum() > 0
+    # identical layouts: zero loss; disjoint: the two areas (as shares of the frame) both count
+    same = L.silhouette(uv.detach(), uv.detach(), F, 32, 0.3)
+    assert float(same) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_batched_losses_equal_per_island_losses():
+    islands = [grid(4, bend) for bend in (0.0, 0.3, 0.8)]
+    graphs = [D.to_graph(V, Fc, uv @ rot(0.2 * k).T, uv + 0.05 * np.sin(7 * uv))[0]
+              for k, (V, Fc, uv) in enumerate(islands)]
+    b = D.collate(graphs)
+    torch.manual_seed(0)
+    pred = b.y + 0.05 * torch.randn_like(b.y)
+    cfg = tiny_cfg()
+    got = L.batch_losses(pred, b, cfg)
+    ref = {k: [] for k in L.TERMS}
+    for g in range(3):
+        v0, v1, f0, f1 = int(b.ptr[g]), int(b.ptr[g + 1]), int(b.face_ptr[g]), int(b.face_ptr[g + 1])
+        P, Y, Fl = pred[v0:v1], b.y[v0:v1], b.face.t()[f0:f1] - v0
+        ref["recon"].append(L.recon_l1(P, Y))
+        ref["silhouette"].append(L.silhouette(P, Y, Fl, cfg.raster_resolution, cfg.raster_sigma_px))
+        ref["distortion"].append(L.distortion(P, Fl, b.face_minv[f0:f1], b.face_area[f0:f1]))
+        ref["overlap"].append(L.overlap_surrogate(P, Fl))
+    for k in L.TERMS:
+        assert float(got[k]) == pytest.approx(float(torch.stack(ref[k]).mean()), rel=1e-4, abs=1e-7)
+
+
+# ---------- model ----------
+
+@pytest.mark.parametrize("name", ["small", "paper"])
+def test_shapes_and_gradients_flow(name):
+    torch.manual_seed(0)
+    cfg = ArtUVConfig.named(name)
+    net = ArtUVNet(cfg)
+    islands = [grid(4), grid(5, 0.5), grid(3)]
+    b = D.collate([D.to_graph(V, F, uv, uv * 1.1)[0] for V, F, uv in islands])
+    pred = net(b)
+    assert pred.shape == (b.num_nodes, 2) and torch.isfinite(pred).all()
+    out = L.batch_losses(pred, b, cfg)
+    out["total"].backward()
+    dead = [n for n, p in net.named_parameters() if p.grad is None or not torch.isfinite(p.grad).all()
+            or p.grad.abs().sum() == 0]
+    assert dead == []
+    if name == "paper":
+        assert cfg.width == 512 and cfg.enc_layers == 8 and cfg.heads == 8 and cfg.sage_layers == 5
+        assert cfg.branch_dims == {"uv0": 128, "pos": 62, "normal": 32, "curv": 32, "deg": 32}
+
+
+def test_prediction_does_not_depend_on_batch_composition():
+    torch.manual_seed(0)
+    net = ArtUVNet(tiny_cfg()).eval()
+    a, b = D.to_graph(*grid(4))[0], D.to_graph(*grid(6, 0.4))[0]
+    with torch.no_grad():
+        alone = net(D.collate([a]))
+        together = net(D.collate([a, b]))[:a.num_nodes]
+    assert torch.allclose(alone, together, atol=1e-5)
+
+
+def test_overfitting_one_island_drives_reconstruction_near_zero():
+    torch.manual_seed(0)
+    V, F, uv = grid(5, 0.6)
+    target = uv @ rot(0.1).T + 0.08 * np.sin(5 * uv[:, ::-1])     # an "artist" adjustment of the layout
+    g = D.to_graph(V, F, uv, target)[0]
+    b = D.collate([g])
+    cfg = tiny_cfg()
+    net = ArtUVNet(cfg)
+    opt = torch.optim.AdamW(net.parameters(), lr=3e-3, weight_decay=0.0)
+    first = float(L.batch_losses(net(b), b, cfg)["recon"])
+    for _ in range(250):
+        out = L.batch_losses(net(b), b, cfg)
+        opt.zero_grad()
+        out["total"].backward()
+        opt.step()
+    last = float(L.batch_losses(net(b), b, cfg)["recon"])
+    assert first > 0.03 and last < 0.15 * first
+
+
+# ---------- data, training, resume ----------
+
+def write_curated(folder, islands, objects):
+    """A minimal curated folder (dataset/ and ingest/ tables) like ``artuv-bench curate`` writes."""
+    (folder / "dataset").mkdir(parents=True)
+    (folder / "ingest").mkdir(parents=True)
+    rows = []
+    for k, (oid, V, F, uv, q) in enumerate(islands):
+        rows.append({"island_id": f"{oid}#p0i{k}", "object_id": oid, "vertices": V.ravel().tolist(),
+                     "faces": F.ravel().astype(np.int32).tolist(), "uv": uv.ravel().tolist(),
+                     "uv_minstretch": q.ravel().tolist()})
+    pq.write_table(pa.Table.from_pylist(rows), folder / "dataset" / "part-0.parquet")
+    pq.write_table(pa.Table.from_pylist([{"object_id": o, "sha256": s} for o, s in objects.items()]),
+                   folder / "ingest" / "part-0.parquet")
+
+
+def small_corpus(tmp_path, n_objects=6):
+    islands, objects = [], {}
+    for k in range(n_objects):
+        V, F, uv = grid(4 + k % 3, 0.2 * k)
+        oid = f"obj{k}.glb"
+        objects[oid] = f"{k:064x}"
+        islands.append((oid, V, F, uv + 0.05 * np.cos(4 * uv), uv @ rot(0.3 * k).T))
+    write_curated(tmp_path / "cur", islands, objects)
+    return tmp_path / "cur", objects
+
+
+def test_training_excludes_test_objects(tmp_path, monkeypatch):
+    cur, objects = small_corpus(tmp_path)
+    test_sha = objects["obj2.glb"]
+    got = D.load_islands(cur, exclude_sha256={test_sha})
+    assert len(got) == 5 and all(i.object_sha256 != test_sha for i in got)
+    # the default exclusion is the artuv benchmark's test split, asserted after filtering
+    import artuv_bench.benchmarks as B
+    monkeypatch.setattr(B, "artuv_test_objects", lambda n=100: {test_sha})
+    assert len(D.load_islands(cur)) == 5
+
+
+def _train(cur, out, steps, **kw):
+    from artuv_bench.models.artuv.train import TrainConfig, train
+    return train(TrainConfig(data=str(cur), out=str(out), steps=steps, batch_size=2, val_fraction=0.3, val_every=2,
+                             ckpt_every=2, progress=False, warmup=2, model_overrides=TINY, **kw))
+
+
+def test_training_resumes_to_the_same_state(tmp_path, monkeypatch):
+    import artuv_bench.benchmarks as B
+    monkeypatch.setattr(B, "artuv_test_objects", lambda n=100: set())
+    cur, _ = small_corpus(tmp_path)
+    _train(cur, tmp_path / "straight", 6)
+    import artuv_bench.models.artuv.train as T
+    real_lr = T._lr
+
+    def interrupt_at_step_5(step, cfg):              # a kill after the step-4 checkpoint
+        if step == 4:
+            raise KeyboardInterrupt
+        return real_lr(step, cfg)
+    monkeypatch.setattr(T, "_lr", interrupt_at_step_5)
+    with pytest.raises(KeyboardInterrupt):
+        _train(cur, tmp_path / "resumed", 6)
+    monkeypatch.setattr(T, "_lr", real_lr)
+    summary = _train(cur, tmp_path / "resumed", 6)      # picks up last.pt at step 4
+    assert summary["steps_done"] == 6
+    from artuv_bench.models.artuv.train import model_from_checkpoint
+    a, _ = model_from_checkpoint(tmp_path / "straight" / "model.pt")
+    b, _ = model_from_checkpoint(tmp_path / "resumed" / "model.pt")
+    for (n, p), (_, q) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert torch.equal(p, q), n
+    import pandas as pd
+    la, lb = pd.read_csv(tmp_path / "straight" / "log.csv"), pd.read_csv(tmp_path / "resumed" / "log.csv")
+    assert list(lb["step"]) == [1, 2, 3, 4, 5, 6]
+    assert np.allclose(la["total"], lb["total"])
+    assert (tmp_path / "straight" / "loss_curves.png").stat().st_size > 1000
+
+
+def test_bad_checkpoints_give_clear_errors(tmp_path):
+    from artuv_bench.models.artuv.train import model_from_checkpoint
+
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError):
+        model_from_checkpoint(garbage)
+    with pytest.raises(CheckpointError, match="not found"):
+        model_from_checkpoint(tmp_path / "missing.pt")
+    other = tmp_path / "other.pt"
+    save_checkpoint(other, {"format": "something-else", "model": {}})
+    with pytest.raises(CheckpointError, match="not an ArtUV checkpoint"):
+        model_from_checkpoint(other)
+    wrong = tmp_path / "wrong.pt"
+    save_checkpoint(wrong, {"format": "artuv-bench/artuv-model", "config": ArtUVConfig.small().as_dict(),
+                            "model": ArtUVNet(tiny_cfg()).state_dict()})
+    with pytest.raises(CheckpointError, match="do not fit"):
+        model_from_checkpoint(wrong)
+
+    sentinel = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            import os
+            return (os.system, (f"touch {sentinel}",))
+    evil = tmp_path / "evil.pt"
+    with open(evil, "wb") as fh:
+        pickle.dump({"format": "artuv-bench/artuv-model", "x": Evil()}, fh)
+    with pytest.raises(CheckpointError):
+        model_from_checkpoint(evil)
+    assert not sentinel.exists()
+
+
+# ---------- the method ----------
+
+def _tiny_weights(path):
+    torch.manual_seed(0)
+    cfg = tiny_cfg()
+    save_checkpoint(path, {"format": "artuv-bench/artuv-model", "version": 1, "config": cfg.as_dict(),
+                           "model": ArtUVNet(cfg).state_dict()})
+    return path
+
+
+def two_chart_mesh():
+    from artuv_bench.mesh import Mesh
+    V, F, uv = grid(5, 0.3)
+    seams = np.array([[2, 7], [7, 12], [12, 17], [17, 22]])       # the column x = 0.5 cuts it in two
+    return Mesh(V, F, name="grid"), seams
+
+
+def test_artuv_method_refines_each_chart(tmp_path):
+    from artuv_bench.methods import get_method
+    mesh, seams = two_chart_mesh()
+    m = get_method("artuv", weights=str(_tiny_weights(tmp_path / "w.pt")))
+    out = m.unwrap(mesh, seams)
+    assert out.UV.shape[1] == 2 and out.FUV.shape == mesh.F.shape and np.isfinite(out.UV).all()
+    assert m.stats == {"artuv_refined_charts": 2.0, "artuv_fallback_charts": 0.0, "artuv_skipped_charts": 0.0}
+
+
+def test_artuv_method_falls_back_when_the_prediction_folds(tmp_path, monkeypatch):
+    from artuv_bench.methods import get_method
+    from artuv_bench.models.artuv import method as M
+    mesh, seams = two_chart_mesh()
+    monkeypatch.setattr(M, "predict_charts", lambda net, charts, **kw: [Q * [-1.0, 1.0] for _, _, Q in charts])
+    m = get_method("artuv", weights=str(_tiny_weights(tmp_path / "w.pt")))
+    out = m.unwrap(mesh, seams)
+    assert m.stats["artuv_fallback_charts"] == 2.0 and m.stats["artuv_refined_charts"] == 0.0
+    from artuv_bench.geometry import signed_areas_2d
+    assert (signed_areas_2d(out.UV, out.FUV) > 0).all()               # the initialisation, unfolded
+
+
+def test_artuv_method_bad_weights_is_a_method_error(tmp_path):
+    from artuv_bench.methods import MethodError, get_method
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"\x00" * 10)
+    mesh, seams = two_chart_mesh()
+    with pytest.raises(MethodError) as e:
+        get_method("artuv", weights=str(bad)).unwrap(mesh, seams)
+    assert e.value.reason == "bad_checkpoint"
