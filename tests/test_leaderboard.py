@@ -124,3 +124,26 @@ def test_report_loads_in_headless_chromium(tmp_path, monkeypatch):
     from PIL import Image
     im = np.asarray(Image.open(shot).convert("L"), dtype=float)
     assert im.std() > 5 and (im < 128).mean() > 0.001  # not blank: text and pictures were drawn
+
+
+def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
+    from artuv_bench.leaderboard import paired
+    root = tmp_path / "results"
+    write_results(root, "artuv", {"m1": {"ssim_artist": 0.9, "distortion": 1.0, "artuv_fallback_charts": 2},
+                                  "m2": {"ssim_artist": 0.5, "distortion": 3.0, "artuv_fallback_charts": 1},
+                                  "m3": {"ssim_artist": 0.7, "distortion": 2.0, "artuv_fallback_charts": 0}},
+                  bench="artuv")
+    write_results(root, "blender-minstretch", {"m1": {"ssim_artist": 0.8, "distortion": 2.0},
+                                               "m2": {"ssim_artist": 0.6, "distortion": 3.0}},
+                  failed={"m3": "timeout"}, bench="artuv")
+    df = load_results(root)
+    t = paired(df, "artuv", "artuv", "blender-minstretch", ["ssim_artist", "distortion"]).set_index("metric")
+    # only m1 and m2 are paired; ssim: +0.1 (better), -0.1 (worse); distortion: -1 (better), 0 (equal)
+    assert t.loc["ssim_artist", "n"] == 2 and t.loc["ssim_artist", "mean_difference"] == pytest.approx(0.0)
+    assert (t.loc["ssim_artist", "better"], t.loc["ssim_artist", "worse"], t.loc["ssim_artist", "equal"]) == (1, 1, 0)
+    assert t.loc["distortion", "mean_difference"] == pytest.approx(-0.5)
+    assert (t.loc["distortion", "better"], t.loc["distortion", "worse"], t.loc["distortion", "equal"]) == (1, 0, 1)
+    build(root, tmp_path / "lb", report=False)
+    md = (tmp_path / "lb" / "artuv.md").read_text()
+    assert "`artuv` against its initialisation `blender-minstretch`" in md
+    assert "Charts over all meshes: fallback_charts 3." in md

@@ -73,8 +73,10 @@ def uncanonical_uv(uv: np.ndarray, centre: np.ndarray, scale: float, mirrored: b
 
 def mesh_edges(F: np.ndarray) -> np.ndarray:
     """Unique undirected edges ``(e, 2)`` of a triangle list, ``lo < hi``, sorted."""
-    E = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    return np.unique(E, axis=0)
+    E = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1).astype(np.int64)
+    n = int(E.max()) + 1 if len(E) else 1
+    key = np.unique(E[:, 0] * n + E[:, 1])
+    return np.column_stack([key // n, key % n])
 
 
 def face_frames(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -7,6 +7,9 @@ falls back to ``Q_i``.  Charts over ``max_vertices`` (default 2000, four times t
 largest training island) keep ``Q_i`` too (out of the training distribution, and
 the attention is quadratic).  The counts are reported per mesh as run metrics
 (``artuv_refined_charts``, ``artuv_fallback_charts``, ``artuv_skipped_charts``).
+The network is loaded when the method is made (torch import and weights: a few
+seconds, recorded in the run's ``info`` as ``load_seconds``), so ``runtime_s`` is
+Minimum Stretch plus inference, as a tool's start-up is not in its runtime either.
 """
 from __future__ import annotations
 
@@ -52,8 +55,13 @@ class ArtUV:
 
     def __init__(self, weights: str | None = None, max_vertices: int = 2000, iterations: int = 10,
                  threads: int = 0):
+        import time
+
         self.weights = str(weights or DEFAULT_WEIGHTS)
         self.max_vertices, self.iterations, self.threads = int(max_vertices), int(iterations), int(threads)
+        t0 = time.perf_counter()
+        self.net = self._net()         # loaded once, before the timed unwrap (like a tool's start-up)
+        self.load_seconds = time.perf_counter() - t0
         self.stats: dict[str, float] = {}
 
     def _net(self):
@@ -75,7 +83,7 @@ class ArtUV:
 
         if seams is None:
             raise MethodError("needs_seams", "artuv refines given charts; pass seams (or a seam provider on fam)")
-        net = self._net()
+        net = self.net
         init = MinStretch(iterations=self.iterations).unwrap(mesh, seams)
         charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
         corner = init.UV[init.FUV]                         # (m, 3, 2)

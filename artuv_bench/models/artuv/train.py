@@ -208,11 +208,11 @@ def train(cfg: TrainConfig) -> dict:
             torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
         opt.step()
         step += 1
-        log.writerow({"step": step, "epoch": epoch, **{k: f"{float(L[k]):.6g}" for k in
+        log.writerow({"step": step, "epoch": epoch, **{k: f"{float(L[k].detach()):.6g}" for k in
                       ("total", "recon", "silhouette", "distortion", "overlap", "flips")},
                       "lr": f"{_lr(step - 1, cfg):.3g}", "seconds": f"{time.perf_counter() - t0:.4f}"})
         bar.update(1)
-        bar.set_postfix(loss=f"{float(L['total']):.4f}", recon=f"{float(L['recon']):.4f}")
+        bar.set_postfix(loss=f"{float(L['total'].detach()):.4f}", recon=f"{float(L['recon'].detach()):.4f}")
         if val_graphs and (step % cfg.val_every == 0 or step == cfg.steps):
             v = _evaluate(net, val_graphs, mcfg, device)
             vlog.writerow({"step": step, **{k: f"{v[k]:.6g}" for k in VAL_FIELDS if k != "step"}})
