@@ -65,7 +65,9 @@ def _provider(task: dict, needs_seams: bool) -> str:
     from .seams import DEFAULT_FULL
     if not needs_seams:  # full methods cut for themselves, on either protocol
         return ""
-    return "artist" if task["protocol"] == "given_seams" else (task.get("seams") or DEFAULT_FULL)
+    if task["protocol"] == "given_seams":
+        return "artist"
+    return task.get("seams") or task.get("default_seams") or DEFAULT_FULL
 
 
 def _contain(task: dict) -> dict:
@@ -122,7 +124,7 @@ def run_task(task: dict) -> dict:
 
 
 INFO_FIELDS = {"name": str, "version": str, "needs_seams": bool, "reference": str, "license": str,
-               "description": str, "loader": str}
+               "description": str, "loader": str, "default_seams": str}
 
 
 def read_info(task: dict) -> dict:

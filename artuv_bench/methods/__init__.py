@@ -15,7 +15,7 @@ method object).
 from __future__ import annotations
 
 import importlib
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -35,6 +35,7 @@ class MethodInfo:
     description: str = ""
     loader: str = ""            # "module:factory" (built-ins) or the entry point's value
     error: str = ""             # "reason: detail" when a plugin's info could not be read (see read_info)
+    default_seams: str = ""     # seam provider on the full protocol when --seams is not given ("": xatlas)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -94,6 +95,10 @@ BUILTIN: dict[str, MethodInfo] = {m.name: m for m in [
     _m("cmd", "1", False, "any external command exchanging OBJ files", "per tool",
        "--cmd 'tool {input} {output}'", "artuv_bench.methods.external:ExternalCommand"),
 ]}
+
+
+# the full ArtUV pipeline cuts with SeamGPT (the paper's Sec. 4.1) unless told otherwise
+BUILTIN["artuv"] = replace(BUILTIN["artuv"], default_seams="seamgpt")
 
 
 def _load(spec: str):
