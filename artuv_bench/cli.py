@@ -27,18 +27,25 @@ def cmd_curate(args) -> int:
     overrides = {}
     if args.shard_size:
         overrides["run"] = {"shard_size": args.shard_size}
-    if args.backend:
-        overrides["unwrap"] = {"backend": args.backend}
+    if args.unwrap_backend:
+        overrides["unwrap"] = {"backend": args.unwrap_backend}
     cfg = load_config(config, overrides)
     out = Path(args.out)
     source = args.source
-    if source is None:
-        from .embedded import write_embedded
-        source = str(write_embedded(out / "embedded-source"))
-        print(f"no SOURCE given: curating the embedded default corpus ({source})")
-    summary = curate(source, out, cfg, jobs=args.jobs, force=args.force, kind=args.kind,
-                     manifest=args.manifest, root=args.root, progress=not args.quiet)
-    card = write_card(out, summary, cfg, str(source))
+    try:
+        if source is None:
+            from .embedded import write_embedded
+            source = str(write_embedded(out / "embedded-source"))
+            print(f"no SOURCE given: curating the embedded default corpus ({source})")
+        summary = curate(source, out, cfg, jobs=args.jobs, force=args.force, kind=args.kind,
+                         manifest=args.manifest, root=args.root, progress=not args.quiet,
+                         backend=args.backend, scheduler=args.scheduler, address=args.address)
+        card = write_card(out, summary, cfg, str(source))
+    except OSError as exc:  # a write outside the store (card, embedded corpus): one line, not a traceback
+        if isinstance(exc, FileNotFoundError):
+            raise
+        from .store import StoreError, describe_os_error
+        raise StoreError(describe_os_error(exc, exc.filename or out)) from exc
     print(_summary_table(summary))
     print(f"\nfinal dataset: {card['final']['islands']} islands from {card['final']['objects']} objects "
           f"-> {out / 'dataset'}  (card: {out / 'dataset_card.md'})")
@@ -63,6 +70,8 @@ def cmd_evaluate(args) -> int:
     else:
         bench = get_benchmark(args.benchmark, **({"n": args.n} if args.benchmark == "artuv" and args.n else {}))
     options = {}
+    if args.weights:
+        options["weights"] = str(Path(args.weights).resolve())
     if args.cmd:
         options["cmd"] = args.cmd
         options["timeout"] = args.timeout
@@ -76,7 +85,8 @@ def cmd_evaluate(args) -> int:
                      timeout=args.timeout, memory_mb=args.memory_mb, seams=args.seams or "",
                      pack=PackSettings(packer=args.packer) if args.packer else None, options=options,
                      force=args.force,
-                     retry_failed=None if args.retry_failed is None else tuple(args.retry_failed))
+                     retry_failed=None if args.retry_failed is None else tuple(args.retry_failed),
+                     backend=args.backend, scheduler=args.scheduler, address=args.address)
     rec = evaluate(cfg, progress=not args.quiet)
     c = rec["counts"]
     print(f"{args.method} on {bench.name} v{bench.version}: {c['ok']} ok, {c['failed']} failed, "
@@ -102,6 +112,21 @@ def cmd_benchmarks(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    over = {k: v for k, v in (("steps", args.steps), ("batch_size", args.batch_size), ("lr", args.lr)) if v is not None}
+    common = dict(data=args.data, out=args.out, model=args.config, seed=args.seed, device=args.device,
+                  progress=not args.quiet, max_seconds=60.0 * args.max_minutes, threads=args.threads, **over)
+    if args.model == "artuv":
+        from .models.artuv.train import TrainConfig, train
+        if args.pool:
+            common["pool"] = args.pool
+    else:
+        from .models.seamgpt.train import TrainConfig, train
+    summary = train(TrainConfig(**common))
+    print(f"{args.model} {args.config}: {summary['steps_done']} steps -> {Path(args.out) / 'model.pt'}")
+    return 0
+
+
 def cmd_leaderboard(args) -> int:
     from .leaderboard import build
 
@@ -114,6 +139,16 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def _engine_args(p: argparse.ArgumentParser) -> None:
+    """--backend/--scheduler/--address: where the shards (curate) or meshes (evaluate) run; docs/scaling.md."""
+    p.add_argument("--backend", default="loky", choices=["loky", "dask", "ray"],
+                   help="execution engine (default loky: this machine); dask or ray use a cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler to use, e.g. tcp://10.0.0.5:8786 (--backend dask; default: a local cluster)")
+    p.add_argument("--address", metavar="ADDRESS",
+                   help="Ray cluster to join, e.g. 10.0.0.5:6379 or auto (--backend ray; default: a local instance)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="artuv-bench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -122,13 +157,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the embedded corpus)")
     c.add_argument("--out", required=True, help="output folder (resumed if it exists)")
     c.add_argument("--config", help="pipeline TOML (default: pipelines/artuv200k.toml)")
-    c.add_argument("--jobs", type=int, default=1, help="worker processes (joblib loky)")
+    c.add_argument("--jobs", type=int, default=1,
+                   help="worker processes (loky), or the size of a local Dask/Ray cluster when one is started")
     c.add_argument("--force", action="store_true", help="redo every stage instead of resuming")
     c.add_argument("--kind", default="auto", choices=["auto", "folder", "objaverse", "objaverse-xl", "3d-future"])
     c.add_argument("--manifest", help="CSV with file,sha256[,license] to verify a folder source against")
     c.add_argument("--root", help="where an Objaverse-XL table's files live (default: beside the table)")
     c.add_argument("--shard-size", type=int, help="objects per shard (overrides the config)")
-    c.add_argument("--backend", choices=["blender", "slim"], help="unwrap backend (overrides the config)")
+    c.add_argument("--unwrap-backend", choices=["blender", "slim"], help="unwrap backend (overrides unwrap.backend)")
+    _engine_args(c)
     c.add_argument("--quiet", action="store_true", help="no progress bars")
     c.set_defaults(func=cmd_curate)
 
@@ -144,14 +181,32 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--packer", choices=["xatlas", "blender-concave"], help="common packer (default: per benchmark)")
     e.add_argument("--cmd", help="external command for --method cmd, e.g. \"tool {input} {output}\"")
     e.add_argument("--option", action="append", help="method option KEY=VALUE (JSON values), repeatable")
+    e.add_argument("--weights", help="checkpoint for a model method (artuv, seamgpt seams): same as --option weights=PATH")
     e.add_argument("--n", type=int, help="artuv benchmark size (default 100)")
     e.add_argument("--folder", help="meshes of a custom benchmark")
     e.add_argument("--protocol", choices=["full", "given_seams"], help="custom benchmark protocol")
     e.add_argument("--force", action="store_true", help="recompute meshes that already have results")
     e.add_argument("--retry-failed", nargs="*", metavar="REASON",
                    help="recompute meshes whose result failed (only these reasons, if given)")
+    _engine_args(e)
     e.add_argument("--quiet", action="store_true")
     e.set_defaults(func=cmd_evaluate)
+
+    t = sub.add_parser("train", help="train a reference model (artuv, seamgpt) on a curated folder")
+    t.add_argument("model", nargs="?", default="artuv", choices=["artuv", "seamgpt"])
+    t.add_argument("--data", required=True, help="curated folder (artuv-bench curate --out ...)")
+    t.add_argument("--config", default="small", choices=["small", "paper"], help="model size")
+    t.add_argument("--out", required=True, help="run folder (resumed from its last.pt if present)")
+    t.add_argument("--steps", type=int, help="optimiser steps (default: per model)")
+    t.add_argument("--batch-size", type=int)
+    t.add_argument("--lr", type=float)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda, cuda:1, ...")
+    t.add_argument("--max-minutes", type=float, default=0.0, help="stop cleanly (with a checkpoint) after this")
+    t.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    t.add_argument("--pool", choices=["dataset", "scored"], help="artuv: kept islands only (default) or all scored")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=cmd_train)
 
     lb = sub.add_parser("leaderboard", help="results -> tables and the visual report")
     lb.add_argument("--results", default="results")
@@ -174,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (FileNotFoundError, ValueError, RuntimeError) as exc:
+    except (OSError, ValueError, RuntimeError) as exc:
         print(f"artuv-bench: error: {exc}", file=sys.stderr)
         return 2
 

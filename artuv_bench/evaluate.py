@@ -53,6 +53,10 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("pack_seconds", False, "s", "wall time of the common packer", "run"),
     MetricInfo("metrics_seconds", False, "s", "wall time of computing the metrics", "run"),
     MetricInfo("utilization_as_returned", True, "%", "utilization of the UVs as the method returned them", "packing"),
+    MetricInfo("artuv_refined_charts", True, "", "charts the ArtUV network refined (its prediction kept)", "run"),
+    MetricInfo("artuv_fallback_charts", False, "", "charts where the ArtUV prediction folded and the Minimum "
+               "Stretch initialisation was kept", "run"),
+    MetricInfo("artuv_skipped_charts", False, "", "charts over the ArtUV size limit (initialisation kept)", "run"),
     MetricInfo("ssim_artist", True, "", "proxy: mean over charts of the SSIM between the aligned silhouette of "
                "the method's chart and the artist's (given-seams protocol, seam-respecting methods only)", "neatness"),
     MetricInfo("l1_artist", False, "", "proxy: mean over charts of the aligned L1 to the artist UV", "neatness"),
@@ -77,6 +81,10 @@ class EvalConfig:
     force: bool = False
     #: recompute meshes whose stored result failed (with one of these reasons; empty tuple: any reason)
     retry_failed: tuple[str, ...] | None = None
+    #: execution engine for the per-mesh tasks (:mod:`.execution`); not part of the results' key
+    backend: str = "loky"
+    scheduler: str | None = None
+    address: str | None = None
 
     def key(self, method_version: str) -> dict:
         pk = self.pack or PackSettings(packer=self.benchmark.packer)
@@ -174,8 +182,9 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
     with tempfile.TemporaryDirectory(prefix="artuv-eval-") as tmp:
         task = {"mesh_path": str(path), "method": cfg.method, "options": cfg.options or {},
                 "protocol": cfg.benchmark.protocol, "seams": cfg.seams, "memory_mb": cfg.memory_mb,
-                "out": str(Path(tmp) / "result.npz"), "seam_cache": str(Path(cfg.out) / "_seams")}
-        res = _run_worker(task, cfg.timeout)
+                "out": str(Path(tmp) / "result.npz"), "seam_cache": str(Path(cfg.out) / "_seams"),
+                "needs_seams": method_info.needs_seams, "default_seams": method_info.default_seams}  # seams are made before the method's code is contained
+        res = method_info.failure() or _run_worker(task, cfg.timeout)
         arrays = dict(np.load(task["out"])) if res.get("ok") else {}
     if not res.get("ok"):
         rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": res["reason"],
@@ -192,12 +201,59 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
         return "failed", rows
     values, packed_uv, packed_fuv = out
     values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"])
+    values.update({k: v for k, v in (res.get("stats") or {}).items() if k in RUN_METRICS})  # declared method stats
     np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", UV=arrays["UV"], FUV=arrays["FUV"], UV_packed=packed_uv,
                         FUV_packed=packed_fuv, seams=arrays["seams"])
     rows = [{**base, "metric": k, "value": float(v), "status": "ok", "reason": "", "detail": "",
              "seam_provider": res["seam_provider"]} for k, v in values.items()]
     write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
     return "ok", rows
+
+
+class _InlineMeasurer:
+    """``submit`` runs at once, in this process: a Dask or Ray task is already a single-threaded
+    worker process of its own, so packing and measuring need no pool there."""
+
+    @staticmethod
+    def submit(fn, *args):
+        from concurrent.futures import Future
+        fut = Future()
+        try:
+            fut.set_result(fn(*args))
+        except Exception as exc:
+            fut.set_exception(exc)
+        return fut
+
+
+def _mesh_task(cfg: EvalConfig, method_info, key: str, folder: str, bm: BenchmarkMesh) -> tuple[str, list[dict]]:
+    """One mesh as an engine task: the unwrap still runs in its own contained worker subprocess."""
+    return evaluate_mesh(cfg, bm, method_info, key, Path(folder), _InlineMeasurer())
+
+
+def _dispatch(cfg: EvalConfig, todo: list[BenchmarkMesh], info, key: str, folder: Path, jobs: int,
+              on_done) -> list[tuple[str, list[dict]]]:
+    """Evaluate ``todo`` on a Dask or Ray engine, one task per mesh, results in ``todo`` order.
+
+    Paths are made absolute first: the workers' working folders are not this one's.  The
+    results folder and the data root must be visible at the same paths on every worker.
+    """
+    import dataclasses
+    import functools
+
+    from .execution import map_shards
+    from .store import StoreError
+
+    remote = dataclasses.replace(cfg, out=Path(cfg.out).resolve(),
+                                 data_root=Path(cfg.data_root).resolve() if cfg.data_root else None)
+    folder = folder.resolve()
+    task = functools.partial(_mesh_task, remote, info, key, str(folder))
+    results = map_shards(task, todo, backend=cfg.backend, jobs=jobs, scheduler=cfg.scheduler,
+                         address=cfg.address, on_done=on_done)
+    unseen = [m.name for m in todo if not (folder / f"{m.name}.parquet").is_file()]
+    if unseen:
+        raise StoreError(f"{len(unseen)} mesh result(s) (first: {unseen[0]}) were written by workers but are not in "
+                         f"{folder}: --out must be a shared filesystem mounted at the same path on every worker")
+    return results
 
 
 def git_commit() -> str:
@@ -224,21 +280,28 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
     """Evaluate ``cfg.method`` on every mesh of ``cfg.benchmark``; returns the run record."""
     from tqdm import tqdm
 
-    from .methods import BUILTIN, get_method
+    from .methods import MethodError, read_info, unreadable_info
+    from .sandbox import describe as containment
 
+    from .execution import check_engine
+
+    check_engine(cfg.backend, max(1, cfg.jobs), cfg.scheduler, cfg.address)
     problems = cfg.benchmark.validate(cfg.data_root)
     if problems:
         hint = "run `artuv-bench download fam` / `download base-meshes`, or set ARTUV_BENCH_DATA"
         raise FileNotFoundError("benchmark files are missing or changed:\n  " + "\n  ".join(problems[:10]) +
                                 f"\n({hint})")
-    info = BUILTIN[cfg.method] if cfg.method in BUILTIN else get_method(cfg.method, **(cfg.options or {})).info
+    try:  # a plugin's info is read in a contained worker, never by importing it here
+        info = read_info(cfg.method, cfg.options, timeout=cfg.timeout, memory_mb=cfg.memory_mb)
+    except MethodError as exc:  # every mesh becomes a failure row with the reason
+        info = unreadable_info(cfg.method, exc)
     if cfg.method == "cmd" and not (cfg.options or {}).get("cmd"):
         raise ValueError("--method cmd needs --cmd \"tool {input} {output}\"")
     key = fingerprint(cfg.key(info.version))
     folder = Path(cfg.out) / cfg.benchmark.name / cfg.method / key
     def pending(m: BenchmarkMesh) -> bool:
         path = folder / f"{m.name}.parquet"
-        if cfg.force or not path.is_file():
+        if cfg.force or info.error or not path.is_file():
             return True
         if cfg.retry_failed is not None:
             import pyarrow.parquet as pq
@@ -255,18 +318,23 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
     import multiprocessing
 
     n = max(1, cfg.jobs)
-    with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as measurer, \
-            ThreadPoolExecutor(max_workers=n) as pool:
-        for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, key, folder, measurer), todo):
+    if cfg.backend != "loky" and todo:  # a cluster engine runs one task per mesh (see _mesh_task)
+        for status, _rows in _dispatch(cfg, todo, info, key, folder, n, on_done=lambda: bar.update(1)):
             counts[status] += 1
-            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as measurer, \
+                ThreadPoolExecutor(max_workers=n) as pool:
+            for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, key, folder, measurer), todo):
+                counts[status] += 1
+                bar.update(1)
     bar.close()
     pk = cfg.pack or PackSettings(packer=cfg.benchmark.packer)
     record = {
         "started": started, "seconds": time.perf_counter() - t0, "method": info.as_dict(),
         "benchmark": cfg.benchmark.summary(), "config": cfg.key(info.version), "config_fingerprint": key,
         "results": str(folder), "counts": counts, "packer": pk.as_dict(), "timeout_s": cfg.timeout,
-        "memory_mb": cfg.memory_mb, "jobs": cfg.jobs, "versions": _versions(), "git_commit": git_commit(),
+        "memory_mb": cfg.memory_mb, "jobs": cfg.jobs, "backend": cfg.backend, "containment": containment(),
+        "versions": _versions(), "git_commit": git_commit(),
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count()},
         "command": " ".join(sys.argv) if sys.argv and "artuv-bench" in sys.argv[0] else "",

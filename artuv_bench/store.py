@@ -6,10 +6,18 @@ deterministic), ``_markers/part-NNNNN.json`` (the marker: fingerprint, row count
 stats) and ``_stats.json``.  Names starting with ``_`` are ignored by pyarrow and
 pandas, so ``pandas.read_parquet("<out>/<stage>")`` reads just the rows.  A part
 counts as complete only when its marker exists and names the same fingerprint;
-the marker is written last, after the Parquet file has been renamed into place.
+the marker is written last, after the Parquet file has been renamed into place,
+and records the size and sha256 of every file the shard wrote (:func:`check_files`),
+so a part damaged after it was completed is found before anything reads it.
+
+Write failures become :class:`StoreError` with one line that says what to do (disk
+full, read-only or permission-denied folder); the file being replaced is untouched,
+because the new bytes go to a temp file beside it that is renamed only when complete.
 """
 from __future__ import annotations
 
+import errno
+import hashlib
 import json
 import os
 import tempfile
@@ -27,34 +35,85 @@ def part_name(shard: int) -> str:
     return f"part-{shard:05d}"
 
 
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+def describe_os_error(exc: OSError, path: Path | str) -> str:
+    """One line for a failed write of ``path``: what happened and what to do."""
+    path = Path(path)
+    what = exc.strerror or str(exc)
+    code = exc.errno
+    if code in (errno.ENOSPC, errno.EDQUOT):
+        return (f"no space left on the device holding {path.parent} ({what}) while writing {path.name}: free some "
+                "space (or choose another --out) and rerun the same command; completed parts are kept, "
+                "unfinished ones are redone")
+    if code in (errno.EROFS, errno.EACCES, errno.EPERM):
+        where = Path(exc.filename).parent if exc.filename else path.parent
+        return (f"cannot write to {where} ({what}): make it writable or choose another --out; "
+                "nothing already written was changed")
+    return f"could not write {path} ({what}); nothing already written was changed"
+
+
+def _file_stamp(data: bytes) -> dict:
+    return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+def _atomic_write(path: Path, data: bytes) -> dict:
+    """Write ``data`` to ``path`` through a temp file beside it (fsync, rename); returns its stamp."""
+    tmp = None
     try:
-        write(tmp)
-        with open(tmp, "rb+") as fh:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with open(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        tmp = None
+    except OSError as exc:
+        raise StoreError(describe_os_error(exc, path)) from exc
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+    return _file_stamp(data)
 
 
-def write_table(path: Path, table: pa.Table, schema: pa.Schema) -> None:
-    """Write ``table`` cast to ``schema`` atomically (temp file, fsync, rename)."""
+def write_table(path: Path, table: pa.Table, schema: pa.Schema) -> dict:
+    """Write ``table`` cast to ``schema`` atomically (temp file, fsync, rename); returns its size and sha256."""
     try:
         table = table.select(schema.names).cast(schema)
     except (KeyError, pa.ArrowInvalid, pa.ArrowTypeError) as exc:
         raise StoreError(f"{path.name}: rows do not match the declared schema: {exc}") from exc
-    _atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+    buf = pa.BufferOutputStream()
+    pq.write_table(table, buf, compression="zstd")
+    return _atomic_write(path, buf.getvalue().to_pybytes())
 
 
-def write_json(path: Path, data: dict) -> None:
-    def w(tmp):
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1, sort_keys=True, default=str)
-    _atomic_write(path, w)
+def check_files(folder: Path, stamps: dict) -> tuple[list[str], list[str]]:
+    """Compare the files named in a marker (relative to ``folder``) with their recorded size and sha256.
+
+    Returns ``(missing, damaged)``: paths that are gone, and paths whose size or hash differ.
+    """
+    missing, damaged = [], []
+    for rel, stamp in sorted(stamps.items()):
+        path = folder / rel
+        try:
+            if path.stat().st_size != stamp["bytes"]:
+                damaged.append(str(path))
+                continue
+            h = hashlib.sha256()
+            with open(path, "rb") as fh:
+                while block := fh.read(1 << 22):
+                    h.update(block)
+        except FileNotFoundError:
+            missing.append(str(path))
+            continue
+        except OSError as exc:  # unreadable is not damaged: deleting it would be the wrong advice
+            raise StoreError(f"cannot read {path} ({exc.strerror or exc}): make it readable and rerun") from exc
+        if h.hexdigest() != stamp["sha256"]:
+            damaged.append(str(path))
+    return missing, damaged
+
+
+def write_json(path: Path, data: dict) -> dict:
+    return _atomic_write(path, json.dumps(data, indent=1, sort_keys=True, default=str).encode("utf-8"))
 
 
 def read_json(path: Path) -> dict | None:
@@ -63,7 +122,7 @@ def read_json(path: Path) -> dict | None:
             return json.load(fh)
     except FileNotFoundError:
         return None
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, UnicodeDecodeError):
         return None  # a damaged marker means "not complete": the part is redone
 
 
