@@ -23,9 +23,14 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# Every speed benchmark; each rewrites its own section of docs/performance.md (scaling: docs/scaling.md)
+# with ratios measured within its run.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_curate.py
-	$(BIN)/python benchmarks/bench_evaluate.py
+	$(BIN)/python benchmarks/bench_score.py --write docs/performance.md
+	$(BIN)/python benchmarks/bench_evaluate.py --run --write docs/performance.md
+	$(BIN)/python benchmarks/bench_artuv.py --write docs/performance.md
+	$(BIN)/python benchmarks/bench_scaling.py
 
 clean:
 	rm -rf runs .pytest_cache
@@ -40,5 +45,7 @@ EVAL := $(BIN)/artuv-bench evaluate --out results --jobs 2 --quiet
 leaderboards: $(STAMP)
 	@test -n "$(ARTUV_BENCH_DATA)" || { echo "set ARTUV_BENCH_DATA (or run artuv-bench download all)"; exit 1; }
 	for m in $(METHODS); do $(EVAL) --method $$m --benchmark fam || true; done
-	for m in $(filter-out meshlab-voronoi,$(METHODS)) artist; do $(EVAL) --method $$m --benchmark artuv || true; done
+	for m in $(filter-out meshlab-voronoi,$(METHODS)) artist artuv; do $(EVAL) --method $$m --benchmark artuv || true; done
+	$(EVAL) --method artuv --benchmark fam || true      # the full pipeline: SeamGPT seams, Minimum Stretch, the network
+	$(BIN)/python benchmarks/seam_quality.py
 	$(BIN)/artuv-bench leaderboard --results results --out leaderboards
