@@ -348,3 +348,22 @@ def test_artuv_method_bad_weights_is_a_method_error(tmp_path):
     with pytest.raises(MethodError) as e:
         get_method("artuv", weights=str(bad)).unwrap(mesh, seams)
     assert e.value.reason == "bad_checkpoint"
+
+
+def test_fold_check_catches_flips_and_self_overlap_without_flips():
+    from artuv_bench.models.artuv.method import folds
+    V, F, uv = grid(5)
+    assert not folds(uv * 2 + 1, F, uv)                      # a similarity never folds
+    flipped = uv.copy()
+    flipped[12] = [0.9, 0.9]                                  # the centre vertex pulled across its neighbours
+    assert folds(flipped, F, uv)
+    # a strip bent round until its end lies on its start: every face keeps its winding, the chart overlaps itself
+    t = np.linspace(0, 1.8 * np.pi, 25)
+    Vs = np.column_stack([np.repeat(t, 2), np.tile([0.0, 0.2], 25), np.zeros(50)])
+    Fs = np.array([[2 * i, 2 * i + 2, 2 * i + 1] for i in range(24)] + [[2 * i + 1, 2 * i + 2, 2 * i + 3] for i in range(24)])
+    flat = Vs[:, :2]
+    r = 1.0 - Vs[:, 1]
+    rolled = np.column_stack([r * np.cos(Vs[:, 0] * 1.2), r * np.sin(Vs[:, 0] * 1.2)])   # 2.16 pi: past a full turn
+    from artuv_bench.geometry import signed_areas_2d
+    assert (np.sign(signed_areas_2d(rolled, Fs)) == np.sign(signed_areas_2d(flat, Fs))).all()
+    assert folds(rolled, Fs, flat)

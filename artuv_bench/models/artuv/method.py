@@ -44,10 +44,19 @@ def predict_charts(net, charts: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
 
 
 def folds(uv: np.ndarray, F: np.ndarray, reference: np.ndarray) -> bool:
-    """True when a face of ``uv`` has the opposite winding of the same face in ``reference``, or collapses."""
+    """True when ``uv`` folds where ``reference`` does not.
+
+    Locally: a face has the opposite winding of the same face in ``reference``, or collapses.
+    Globally: the chart overlaps itself in more triangle pairs than ``reference`` does (a
+    chart can fold over itself with every face keeping its winding).
+    """
+    from ...overlap import overlapping_pairs
+
     a, r = signed_areas_2d(uv, F), signed_areas_2d(reference, F)
     scale = np.abs(a).mean() if len(a) else 0.0
-    return bool(len(a) and (not np.isfinite(a).all() or scale <= 0 or np.any(a * np.sign(r) <= 1e-9 * scale)))
+    if len(a) and (not np.isfinite(a).all() or scale <= 0 or np.any(a * np.sign(r) <= 1e-9 * scale)):
+        return True
+    return len(overlapping_pairs(uv, F)[0]) > len(overlapping_pairs(reference, F)[0])
 
 
 class ArtUV:
