@@ -80,6 +80,39 @@ def coverage(px: np.ndarray, resolution: int, eps: float = 1e-6) -> np.ndarray:
     return np.cumsum(diff.reshape(resolution, resolution + 1)[:, :-1], axis=1)
 
 
+def silhouette(px: np.ndarray, resolution: int, eps: float = 1e-6) -> np.ndarray:
+    """``(r, r) float``: 1 where a pixel centre lies in some triangle, else 0; for a stack
+    ``px (k, m, 3, 2)`` of ``k`` layouts, ``(k, r, r)``, all rasterised in one call.
+
+    The covered set of :func:`rasterize`, written as runs: the row spans, as intervals of the
+    flattened images, are sorted and merged, and the images are laid out run by run
+    (``np.repeat``) instead of pixel by pixel.
+    """
+    px = np.asarray(px, dtype=np.float64)
+    shape = (resolution, resolution) if px.ndim == 3 else (len(px), resolution, resolution)
+    m = px.shape[-3]
+    n = int(np.prod(shape))
+    face, row, c0, c1 = spans(px.reshape(-1, 3, 2), resolution, eps)  # each triangle on its own
+    if not len(row):
+        return np.zeros(shape)
+    base = (face // m) * (resolution * resolution) + row * resolution
+    start, end = base + c0, base + c1  # flat, end inclusive
+    order = np.argsort(start, kind="stable")
+    start = start[order]
+    reach = np.maximum.accumulate(end[order])  # the furthest pixel covered so far
+    first = np.flatnonzero(np.concatenate([[True], start[1:] > reach[:-1] + 1]))  # spans that open a run
+    run_start = start[first]
+    run_stop = reach[np.append(first[1:] - 1, len(start) - 1)] + 1  # exclusive
+    lengths = np.empty(2 * len(first) + 1, dtype=np.int64)  # background, run, background, ..., run, background
+    lengths[0] = run_start[0]
+    lengths[1::2] = run_stop - run_start
+    lengths[2:-1:2] = run_start[1:] - run_stop[:-1]
+    lengths[-1] = n - run_stop[-1]
+    values = np.zeros(len(lengths))
+    values[1::2] = 1.0
+    return np.repeat(values, lengths).reshape(shape)
+
+
 def render_uv(UV: np.ndarray, F: np.ndarray, resolution: int, *, style: str = "silhouette",
               V: np.ndarray | None = None, origin: np.ndarray | None = None,
               scale: float | None = None, colours: np.ndarray | None = None) -> np.ndarray:
@@ -88,16 +121,22 @@ def render_uv(UV: np.ndarray, F: np.ndarray, resolution: int, *, style: str = "s
     A pixel is covered when its centre lies in a triangle.  ``normals`` colours
     each face by its 3D normal (``V`` required), as the paper's figures do;
     ``colours (m, 3)`` in 0..1 overrides the colours.  Row 0 is the top (v up).
+    ``UV (k, n, 2)``, layouts of the same faces, gives ``(k, r, r[, 3])`` in one frame
+    (silhouettes are rasterised in one call), each image as a single layout's would be.
     """
-    if origin is None or scale is None:
+    if np.ndim(UV) == 3:
+        if origin is None or scale is None:
+            origin, scale = frame(*UV, resolution=resolution)
+        if style != "silhouette":
+            return np.stack([render_uv(U, F, resolution, style=style, V=V, origin=origin, scale=scale,
+                                       colours=colours) for U in UV])
+    elif origin is None or scale is None:
         origin, scale = frame(UV, resolution=resolution)
     px = (UV - origin) * scale
-    px[:, 1] = resolution - px[:, 1]
-    face, row, col = rasterize(px[F], resolution)
+    px[..., 1] = resolution - px[..., 1]
     if style == "silhouette":
-        img = np.zeros((resolution, resolution))
-        img[row, col] = 1.0
-        return img
+        return silhouette(px[..., F, :], resolution)
+    face, row, col = rasterize(px[F], resolution)
     if style == "normals":
         if colours is None:
             if V is None:

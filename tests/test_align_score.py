@@ -84,3 +84,125 @@ def test_coverage_counts_overlapping_triangles():
     # pixel centres (x+0.5, y+0.5) with x+y+1 <= 8 lie in the first triangle: 36 of them
     assert (face == 0).sum() == 36 and (face == 1).sum() == 36
     assert cov[0, 4] == 2 and cov[0, 0] == 1 and cov[15, 15] == 0
+
+
+# ---- the fast paths give the old results exactly (the curation's tables must not change)
+
+def _pixel_list_silhouette(px, resolution):
+    """The silhouette as render_uv drew it before: every covered pixel listed, then written."""
+    from artuv_bench.render import rasterize
+    _face, row, col = rasterize(px, resolution)
+    img = np.zeros((resolution, resolution))
+    img[row, col] = 1.0
+    return img
+
+
+def _random_triangles(rng, k):
+    m = int(rng.integers(0, 40))
+    px = rng.normal(rng.uniform(-4, 36), rng.uniform(0.5, 12), (m, 3, 2))
+    if k % 3 == 0:
+        px = np.round(px)  # axis-aligned edges, corners on pixel boundaries
+    if k % 4 == 0 and m:
+        px[: m // 3, 2] = px[: m // 3, 1]  # degenerate triangles
+    if k % 5 == 0:
+        px = px[:, ::-1]  # the other winding
+    return px
+
+
+def test_silhouette_covers_exactly_the_rasterised_pixels():
+    from artuv_bench.render import silhouette
+    rng = np.random.default_rng(7)
+    for k in range(300):
+        r = int(rng.integers(1, 40))
+        px = _random_triangles(rng, k)
+        assert np.array_equal(silhouette(px, r), _pixel_list_silhouette(px, r)), k
+    # a stack of layouts: each image as on its own
+    a, b = rng.normal(16, 8, (2, 25, 3, 2))
+    both = silhouette(np.stack([a, b]), 32)
+    assert both.shape == (2, 32, 32)
+    assert np.array_equal(both[0], silhouette(a, 32)) and np.array_equal(both[1], silhouette(b, 32))
+
+
+def test_render_uv_of_a_stack_is_each_layout_in_one_frame():
+    m = bent_strip()
+    other = bent_strip(straightened=False)
+    stack = np.stack([m.UV, other.UV * 0.7])
+    origin, scale = frame(*stack, resolution=48)
+    for style in ("silhouette", "normals"):
+        imgs = render_uv(stack, m.F, 48, style=style, V=m.V)
+        for img, U in zip(imgs, stack):
+            assert np.array_equal(img, render_uv(U, m.F, 48, style=style, V=m.V, origin=origin, scale=scale))
+
+
+def _ssim_cases(rng):
+    """Pairs of mostly blank images: silhouettes anywhere (touching the border too), empty, tiny, grey, colour."""
+    from artuv_bench.render import silhouette
+
+    def draw(k, r):
+        px = _random_triangles(rng, k)
+        if k % 2 and px.size and r > 12:  # inside the image, with a margin (as the score stage draws)
+            lo, hi = px.min(axis=(0, 1)), px.max(axis=(0, 1))
+            margin = 5 + rng.uniform(0, 0.1) * r
+            px = (px - lo) / max((hi - lo).max(), 1e-9) * rng.uniform(0.3, 1) * (r - 2 * margin) + margin
+        else:
+            px = px * r / 32
+        return silhouette(px, r)
+
+    for k in range(160):
+        r = int(rng.integers(7, 72))
+        a = draw(k, r)
+        b = draw(k + 2, r) if k % 7 else a.copy()
+        if k % 11 == 0:
+            b = np.zeros_like(a)
+        if k % 13 == 0:
+            a = np.zeros_like(a)
+        if k % 6 == 0:  # grey levels, still 0 on the background
+            a = a * rng.uniform(0, 1, a.shape)
+        yield a, b, None
+    for k in range(20):
+        r = int(rng.integers(8, 48))
+        a, b = (draw(k + j, r)[..., None] * rng.uniform(0, 1, (r, r, 3)) for j in (0, 2))
+        yield a, b, -1
+    tiny = np.zeros((8, 9))
+    tiny[0, 0] = 1  # a box too small for the window: scikit-image itself
+    yield tiny, np.zeros((8, 9)), None
+
+
+def test_fast_ssim_is_scikit_images_value_bit_for_bit():
+    from skimage.metrics import structural_similarity as skimage_ssim
+
+    from artuv_bench.curate.score import structural_similarity
+    rng = np.random.default_rng(3)
+    n = 0
+    for a, b, axis in _ssim_cases(rng):
+        want = skimage_ssim(a, b, data_range=1.0, channel_axis=axis)
+        got = structural_similarity(a, b, data_range=1.0, channel_axis=axis)
+        assert np.float64(got).tobytes() == np.float64(want).tobytes(), (n, got, want)
+        n += 1
+    assert n > 150
+
+
+def test_ssim_score_is_the_old_pipelines_value_bit_for_bit():
+    """Old path: each layout drawn pixel by pixel, scikit-image's SSIM on the full images."""
+    from skimage.metrics import structural_similarity as skimage_ssim
+    rng = np.random.default_rng(5)
+    base, curved = bent_strip(), bent_strip(straightened=False)
+    for k in range(12):
+        uv_unwrap = (curved.UV + rng.normal(0, 0.02, curved.UV.shape)) @ rot(rng.uniform(0, 360)).T
+        if k % 3 == 0:
+            uv_unwrap = uv_unwrap * [-1, 1]  # mirrored: aligned by a reflection
+        for style, res in (("silhouette", 96), ("normals", 40)):
+            got = ssim_score(base.V, base.F, base.UV, uv_unwrap, resolution=res, style=style, margin_px=k % 5)
+            al = align(uv_unwrap, base.UV, base.F)
+            origin, scale = frame(al.source, al.target, resolution=res, margin_px=k % 5)
+            if style == "silhouette":
+                imgs = []
+                for U in (al.target, al.source):
+                    px = (U - origin) * scale
+                    px[:, 1] = res - px[:, 1]
+                    imgs.append(_pixel_list_silhouette(px[base.F], res))
+            else:
+                imgs = [render_uv(U, base.F, res, style=style, V=base.V, origin=origin, scale=scale)
+                        for U in (al.target, al.source)]
+            want = skimage_ssim(*imgs, data_range=1.0, channel_axis=-1 if style == "normals" else None)
+            assert np.float64(got["ssim"]).tobytes() == np.float64(want).tobytes()

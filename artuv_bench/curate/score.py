@@ -3,10 +3,14 @@
 Both layouts are centred, scaled to RMS radius 1, the unwrap is mirrored if the
 artist island is mirrored and rotated onto the artist UV (Horn), then both are
 drawn in one shared square frame and compared with scikit-image's SSIM.
+
+:func:`structural_similarity` gives scikit-image's value bit for bit but filters only the
+bounding box of the drawn pixels (see its docstring); the stage's tables do not depend on it.
 """
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 
 from ..align import align
@@ -15,17 +19,114 @@ from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 from .split import island_arrays
 
 
+def _ssim_map(x: np.ndarray, y: np.ndarray, win_size: int, data_range: float, K1: float = 0.01,
+              K2: float = 0.03) -> np.ndarray:
+    """scikit-image's SSIM map (uniform window, sample covariance), operation for operation.
+
+    Two shortcuts keep every value: ``filter(x * x)`` is ``filter(x)`` when ``x * x == x``
+    (a 0/1 silhouette), and ``ux * ux`` (in ``vx``) and ``ux ** 2`` (in ``B1``) are one product.
+    """
+    from scipy.ndimage import uniform_filter
+
+    NP = win_size ** x.ndim
+    cov_norm = NP / (NP - 1)
+    ux = uniform_filter(x, size=win_size)
+    uy = uniform_filter(y, size=win_size)
+    xx, yy = x * x, y * y
+    uxx = ux if np.array_equal(xx, x) else uniform_filter(xx, size=win_size)
+    uyy = uy if np.array_equal(yy, y) else uniform_filter(yy, size=win_size)
+    uxy = uniform_filter(np.multiply(x, y, out=xx), size=win_size)  # (xx's buffer reused)
+    ux2, uy2 = ux * ux, uy * uy
+    vx = uxx - ux2       # vx = cov_norm * (uxx - ux * ux)
+    vx *= cov_norm
+    vy = uyy - uy2
+    vy *= cov_norm
+    vxy = ux * uy        # vxy = cov_norm * (uxy - ux * uy)
+    np.subtract(uxy, vxy, out=vxy)
+    vxy *= cov_norm
+    R = data_range
+    C1 = (K1 * R) ** 2
+    C2 = (K2 * R) ** 2
+    A1 = ux              # A1 = 2 * ux * uy + C1 (ux, and uxx if it is ux, are not needed after this)
+    A1 *= 2
+    A1 *= uy
+    A1 += C1
+    A2 = vxy             # A2 = 2 * vxy + C2
+    A2 *= 2
+    A2 += C2
+    B1 = ux2             # B1 = ux ** 2 + uy ** 2 + C1
+    B1 += uy2
+    B1 += C1
+    B2 = vx              # B2 = vx + vy + C2
+    B2 += vy
+    B2 += C2
+    B1 *= B2             # D = B1 * B2
+    A1 *= A2
+    A1 /= B1             # S = (A1 * A2) / D
+    return A1
+
+
+def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float,
+                          channel_axis: int | None = None, win_size: int = 7) -> float:
+    """``skimage.metrics.structural_similarity(im1, im2, data_range=..., channel_axis=..., win_size=...)``
+    bit for bit, for images that are 0 outside a small part (renders on a blank background).
+
+    scipy's uniform filter is a running sum along each axis in turn: along a line it stays
+    exactly 0 until the window meets a nonzero pixel and, once the window has passed the last
+    one, it keeps its last value to the end of the line.  So the filtered images, filtered on
+    the bounding box of the nonzero pixels of both images grown by ``win_size // 2 + 1`` pixels,
+    are exactly 0 above and left of the box and repeat the box's last row and column below
+    and right of it (the box's own edges see only zeros, as the full image does there).  The SSIM
+    map is elementwise in the filtered images: it is exactly 1 where they are 0, and repeats
+    the box's edges below and right.  The map is rebuilt at full size and averaged as
+    scikit-image does, so the mean is the same sum in the same order.  Images without that
+    room, or not float64, go to scikit-image itself.
+    """
+    def skimage_ssim(*args, **kw):
+        from skimage.metrics import structural_similarity
+        return structural_similarity(*args, **kw)
+
+    if channel_axis is not None:  # as scikit-image: channel by channel, then the channels' mean
+        im1, im2 = np.moveaxis(im1, channel_axis, -1), np.moveaxis(im2, channel_axis, -1)
+        if im1.shape != im2.shape:
+            return skimage_ssim(im1, im2, data_range=data_range, channel_axis=-1, win_size=win_size)
+        mssim = np.empty(im1.shape[-1], dtype=np.float64)
+        for ch in range(len(mssim)):
+            mssim[ch] = structural_similarity(im1[..., ch], im2[..., ch], data_range=data_range,
+                                              win_size=win_size)
+        return mssim.mean()
+    reference = lambda: skimage_ssim(im1, im2, data_range=data_range, win_size=win_size)  # noqa: E731
+    if (im1.ndim != 2 or im1.shape != im2.shape or im1.dtype != np.float64 or im2.dtype != np.float64
+            or win_size % 2 != 1 or min(im1.shape) < win_size):
+        return reference()
+    pad = (win_size - 1) // 2
+    drawn = im1 != 0
+    drawn |= im2 != 0
+    rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+    S = np.ones(im1.shape)
+    if len(rows):
+        H, W = im1.shape
+        y0, y1 = max(rows[0] - pad - 1, 0), min(rows[-1] + pad + 2, H)
+        x0, x1 = max(cols[0] - pad - 1, 0), min(cols[-1] + pad + 2, W)
+        if y1 - y0 < win_size or x1 - x0 < win_size:
+            return reference()
+        box = _ssim_map(np.ascontiguousarray(im1[y0:y1, x0:x1]), np.ascontiguousarray(im2[y0:y1, x0:x1]),
+                        win_size, data_range)
+        S[y0:y1, x0:x1] = box
+        S[y1:, x0:x1] = box[-1]
+        S[y0:y1, x1:] = box[:, -1:]
+        S[y1:, x1:] = box[-1, -1]
+    return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
+
+
 def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: np.ndarray, *,
                resolution: int = 256, style: str = "silhouette", allow_reflection: bool = True,
                margin_px: int = 4) -> dict:
     """Align, render both, SSIM.  Returns ``ssim``, ``l1_aligned``, ``rotation_deg``, ``reflected``."""
-    from skimage.metrics import structural_similarity
-
     al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
     origin, scale = frame(al.source, al.target, resolution=resolution, margin_px=margin_px)
     kw = dict(style=style, V=V, origin=origin, scale=scale)
-    a = render_uv(al.target, F, resolution, **kw)
-    b = render_uv(al.source, F, resolution, **kw)
+    a, b = render_uv(np.stack([al.target, al.source]), F, resolution, **kw)  # one rasteriser call
     ssim = structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None)
     return {"ssim": float(ssim), "l1_aligned": al.l1, "rotation_deg": al.angle_deg, "reflected": al.reflected}
 
@@ -45,12 +146,18 @@ class Score(Stage):
         unwrapped = ok_rows(inputs["unwrap"])
         if not len(unwrapped):
             return StageResult([])
-        geo = inputs["split"].set_index("island_id")
+        split = inputs["split"]
+        ids = unwrapped["island_id"].to_numpy()
+        at = pd.Index(split["island_id"]).get_indexer(ids)  # raises if split's ids repeat
+        if (at < 0).any():
+            raise KeyError(ids[at < 0][0])
+        geometry = zip(*(split[k].to_numpy()[at] for k in ("vertices", "faces", "uv")))
         rows = []
-        for u in unwrapped.to_dict("records"):
-            V, F, uv = island_arrays(geo.loc[u["island_id"]])
-            uvm = np.asarray(u["uv_unwrap"], dtype=np.float64).reshape(-1, 2)
-            row = {"island_id": u["island_id"], "object_id": u["object_id"]}
+        for iid, oid, uv_unwrap, (verts, faces, uv) in zip(ids, unwrapped["object_id"].to_numpy(),
+                                                           unwrapped["uv_unwrap"].to_numpy(), geometry):
+            V, F, uv = island_arrays({"vertices": verts, "faces": faces, "uv": uv})
+            uvm = np.asarray(uv_unwrap, dtype=np.float64).reshape(-1, 2)
+            row = {"island_id": iid, "object_id": oid}
             try:
                 row.update(ssim_score(V, F, uv, uvm, resolution=c["resolution"], style=c["style"],
                                       allow_reflection=c["allow_reflection"], margin_px=c["margin_px"]))
