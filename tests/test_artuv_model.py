@@ -367,3 +367,22 @@ def test_fold_check_catches_flips_and_self_overlap_without_flips():
     from artuv_bench.geometry import signed_areas_2d
     assert (np.sign(signed_areas_2d(rolled, Fs)) == np.sign(signed_areas_2d(flat, Fs))).all()
     assert folds(rolled, Fs, flat)
+
+
+def test_artuv_method_keeps_blenders_corners_on_a_chart_it_cannot_refine(tmp_path):
+    """An annulus chart (not a disk): Blender cuts it its own way, so corner UVs are not one per chart
+    vertex; the chart must keep Blender's layout exactly (no flips), counted as skipped."""
+    import trimesh
+    from artuv_bench.geometry import signed_areas_2d
+    from artuv_bench.mesh import Mesh
+    from artuv_bench.methods import get_method
+    ring = trimesh.creation.annulus(r_min=0.5, r_max=1.0, height=0.3, sections=16)
+    mesh = Mesh(np.asarray(ring.vertices), np.asarray(ring.faces), name="ring")
+    m = get_method("artuv", weights=str(_tiny_weights(tmp_path / "w.pt")))
+    out = m.unwrap(mesh, np.zeros((0, 2), np.int64))          # no seams: one closed chart
+    assert out.FUV.shape == mesh.F.shape and np.isfinite(out.UV).all()
+    assert m.stats["artuv_skipped_charts"] >= 1.0
+    ref = get_method("blender-minstretch").unwrap(mesh, np.zeros((0, 2), np.int64))
+    a = signed_areas_2d(out.UV, out.FUV)
+    b = signed_areas_2d(ref.UV, ref.FUV)
+    assert np.allclose(np.abs(a), np.abs(b), rtol=1e-6, atol=1e-12) and (np.sign(a) == np.sign(b)).all()

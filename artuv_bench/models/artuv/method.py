@@ -4,7 +4,9 @@ Per chart of the given seams (artist seams on the artuv benchmark, a seam provid
 on fam): Blender's Minimum Stretch gives ``Q_i``; the network predicts ``Q_pred``;
 if ``Q_pred`` folds (any face's UV winding flips, or a face collapses) the chart
 falls back to ``Q_i``.  Charts over ``max_vertices`` (default 2000, four times the
-largest training island) keep ``Q_i`` too (out of the training distribution, and
+largest training island) keep ``Q_i`` too, and so do charts whose Minimum Stretch
+corners do not give one UV per chart vertex (Blender cut a non-disk chart its own
+way) or collapse (out of the training distribution, and
 the attention is quadratic).  The counts are reported per mesh as run metrics
 (``artuv_refined_charts``, ``artuv_fallback_charts``, ``artuv_skipped_charts``).
 The network is loaded when the method is made (torch import and weights: a few
@@ -87,29 +89,44 @@ class ArtUV:
         return net
 
     def unwrap(self, mesh, seams=None):
-        from ...methods.blender_methods import MinStretch
-        from ...methods.charts import assemble, layout_rows, split_charts
+        from ...loaders import weld
+        from ...methods.blender_methods import MinStretch, compact
+        from ...methods.charts import split_charts
 
         if seams is None:
             raise MethodError("needs_seams", "artuv refines given charts; pass seams (or a seam provider on fam)")
-        net = self.net
         init = MinStretch(iterations=self.iterations).unwrap(mesh, seams)
         charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
-        corner = init.UV[init.FUV]                         # (m, 3, 2)
-        q_init = []
-        for ch in charts:
+        corner = init.UV[init.FUV]                         # (m, 3, 2) Blender's corner UVs
+        q_init, todo = [], []
+        for k, ch in enumerate(charts):
             q = np.zeros((len(ch.V), 2))
-            q[ch.F.reshape(-1)] = corner[ch.faces].reshape(-1, 2)
+            c = corner[ch.faces]
+            q[ch.F.reshape(-1)] = c.reshape(-1, 2)
             q_init.append(q)
-        todo = [k for k, ch in enumerate(charts) if 3 <= len(ch.V) <= self.max_vertices and len(ch.F) > 0]
-        preds = predict_charts(net, [(charts[k].V, charts[k].F, q_init[k]) for k in todo])
-        uvs = list(q_init)
+            size = float(np.ptp(c.reshape(-1, 2), axis=0).max()) if len(c) else 0.0
+            # Blender's islands must match the chart (one UV per chart vertex) and not be collapsed;
+            # otherwise (a non-disk chart Blender cut its own way) the chart keeps Blender's corners
+            consistent = size > 0 and np.abs(q[ch.F] - c).max() <= 1e-9 * size
+            if consistent and 3 <= len(ch.V) <= self.max_vertices and len(ch.F) > 0:
+                todo.append(k)
+        preds = predict_charts(self.net, [(charts[k].V, charts[k].F, q_init[k]) for k in todo])
+        chart_corners = [corner[ch.faces] for ch in charts]
         fallback = 0
         for k, p in zip(todo, preds):
             if folds(p, charts[k].F, q_init[k]):
                 fallback += 1
             else:
-                uvs[k] = p
+                chart_corners[k] = p[charts[k].F]
         self.stats = {"artuv_refined_charts": float(len(todo) - fallback), "artuv_fallback_charts": float(fallback),
                       "artuv_skipped_charts": float(len(charts) - len(todo))}
-        return assemble(mesh, charts, layout_rows(uvs))
+        # charts side by side (the common packer repacks them), then shared UV vertices per (vertex, UV)
+        out = np.zeros_like(corner)
+        x = 0.0
+        for ch, c in zip(charts, chart_corners):
+            flat = c.reshape(-1, 2)
+            lo = flat.min(axis=0) if len(flat) else np.zeros(2)
+            out[ch.faces] = c - lo + [x, 0.0]
+            x += (float(np.ptp(flat[:, 0])) if len(flat) else 0.0) + 0.02
+        index, _ = weld(mesh.V)
+        return compact(mesh, index[mesh.F], out)
