@@ -45,15 +45,15 @@ def all_disks(mesh, seams) -> bool:
     return bool(chart_topology(Fc, len(vert_of), labels)["is_disk"].all())
 
 
-def evaluate(providers: list[str], n: int, tol: float, root: Path) -> tuple[list[dict], dict[str, str]]:
+def evaluate(providers: list[str], n: int, tol: float, root: Path) -> tuple[list[dict], dict[str, str], dict[str, str]]:
     bench = artuv(n)
     test = artuv_test_objects()
     assert all(m.sha256 in test for m in bench.meshes), "not a held-out object"
-    skipped = {}
+    skipped, versions = {}, {}
     usable = []
     for name in providers:
         try:
-            get_provider(name)
+            versions[name] = get_provider(name).info.version  # the instance's (seamgpt: checkpoint, decoding)
             usable.append(name)
         except MethodError as exc:
             skipped[name] = f"{exc.reason}: {exc.detail}"
@@ -81,10 +81,11 @@ def evaluate(providers: list[str], n: int, tol: float, root: Path) -> tuple[list
             row["ref_all_disks"] = ref_disks
             rows.append(row)
         print(f"{bm.name}: {len(mesh.F)} faces", flush=True)
-    return rows, skipped
+    return rows, skipped, versions
 
 
-def summarise(rows: list[dict], providers: list[str]) -> list[dict]:
+def summarise(rows: list[dict], providers: list[str], versions: dict[str, str] | None = None) -> list[dict]:
+    versions = versions or {}
     out = []
     for name in providers:
         r = [x for x in rows if x["provider"] == name]
@@ -96,7 +97,8 @@ def summarise(rows: list[dict], providers: list[str]) -> list[dict]:
             v = np.array([x[k] for x in rr], float)
             return float(np.nanmean(v)) if len(v) and np.isfinite(v).any() else float("nan")
         ratio = np.array([x["charts_pred"] / x["charts_ref"] for x in ok if x["charts_ref"] > 0], float)
-        out.append({"provider": name, "version": PROVIDERS[name].version if name in PROVIDERS else "",
+        version = versions.get(name) or (PROVIDERS[name].version if name in PROVIDERS else "")
+        out.append({"provider": name, "version": version,
                     "repaired": PROVIDERS[name].repaired if name in PROVIDERS else "",
                     "meshes_ok": len(ok), "failed": len(r) - len(ok),
                     "failures": ";".join(sorted({x["reason"] for x in r if x["status"] != "ok"})),
@@ -169,8 +171,8 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "leaderboards"))
     args = ap.parse_args()
     providers = [p for p in args.providers.split(",") if p]
-    rows, skipped = evaluate(providers, args.n, args.tol, Path(args.data))
-    summary = summarise(rows, providers)
+    rows, skipped, versions = evaluate(providers, args.n, args.tol, Path(args.data))
+    summary = summarise(rows, providers, versions)
     command = "python benchmarks/seam_quality.py " + " ".join(sys.argv[1:])
     write(Path(args.out), rows, summary, skipped, args.n, args.tol, command.strip())
     return 0
