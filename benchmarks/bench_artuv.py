@@ -87,8 +87,11 @@ def main() -> int:
         out["total"].backward()
         opt.step()
     step_s = timed(step, max(5, args.repeats // 2))
+    import os
+    load = os.getloadavg()[0]
     body = "\n".join([
-        f"ArtUV `small` on the CPU ({args.threads} torch thread(s)), {source}; median of {args.repeats} runs.", "",
+        f"ArtUV `small` on the CPU ({args.threads} torch thread(s)), {source}; median of {args.repeats} runs; "
+        f"load average {load:.1f} on {os.cpu_count()} cores during the run (other jobs inflate these times).", "",
         "| what | time |", "|---|---:|",
         f"| network forward, one island of 500 vertices | {1000 * fwd:.1f} ms |",
         f"| per-chart path of the `artuv` method (features + forward + back to the chart's frame), 500 vertices "
