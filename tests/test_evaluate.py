@@ -160,3 +160,13 @@ def test_two_jobs_with_blenders_packer_exit_cleanly(folder, tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "4 ok, 0 failed" in proc.stdout
+
+
+def test_seam_cache_lands_in_a_relative_results_folder(folder, tmp_path, monkeypatch):
+    """Workers run in their own temp folder: a relative --out must still get its seam cache."""
+    monkeypatch.chdir(tmp_path)
+    from pathlib import Path
+    rec, df = run(folder, Path("rel-results"), "igl-lscm")
+    assert (df.status == "ok").all()
+    cached = list((tmp_path / "rel-results" / "_seams" / "xatlas").glob("*.npz"))
+    assert len(cached) == 2
