@@ -46,8 +46,9 @@ DIFFERENCES = {
         "Runtime: this machine (see provenance), one CPU core per mesh, wall time of the unwrap call only; "
         "the paper's runtimes are from its own hardware (Nuvo and FAM train per mesh on a GPU).",
         "Seam-needing methods (Blender's unwrappers, libigl) take xatlas's charts here (the seam provider "
-        "column); the paper's ArtUV row uses SeamGPT, which is not run here yet.",
-        "Nuvo, FAM and ArtUV are not run here: their rows are the paper's.",
+        "column); our `artuv` row is the full pipeline with our SeamGPT reimplementation's seams (`small`, "
+        "trained here on the CPU: see artuv_bench/data/models/seamgpt-small.md), not the paper's model.",
+        "Nuvo and FAM are not run here, nor the paper's ArtUV weights (never released): their rows are the paper's.",
     ],
     "artuv": [
         "Test set: 100 CC0 base meshes with artist UVs chosen by a salted content hash, not the paper's "
@@ -181,6 +182,9 @@ def paired(df: pd.DataFrame, benchmark: str, a: str, b: str, metrics: list[str])
     """Per metric, over the meshes both methods completed: means, mean paired difference, and how
     often ``a`` is better / worse / equal than ``b`` (by the metric's direction)."""
     d = df[(df["benchmark"] == benchmark) & (df["status"] == "ok") & df["method"].isin([a, b])]
+    provs = [set(d.loc[d["method"] == m, "seam_provider"]) for m in (a, b)]
+    if provs[0] != provs[1]:   # a pairing is only fair on the same charts
+        return pd.DataFrame()
     rows = []
     for m in metrics:
         piv = d[d["metric"] == m].pivot_table(index="mesh", columns="method", values="value", aggfunc="first")
