@@ -24,7 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -232,7 +232,7 @@ def _mesh_task(cfg: EvalConfig, method_info, key: str, folder: str, bm: Benchmar
 
 def _dispatch(cfg: EvalConfig, todo: list[BenchmarkMesh], info, key: str, folder: Path, jobs: int,
               on_done) -> list[tuple[str, list[dict]]]:
-    """Evaluate ``todo`` on a Dask or Ray engine, one task per mesh, results in ``todo`` order.
+    """Evaluate ``todo`` on an engine (loky, Dask, Ray), one task per mesh, results in ``todo`` order.
 
     Paths are made absolute first: the workers' working folders are not this one's.  The
     results folder and the data root must be visible at the same paths on every worker.
@@ -318,13 +318,13 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
     import multiprocessing
 
     n = max(1, cfg.jobs)
-    if cfg.backend != "loky" and todo:  # a cluster engine runs one task per mesh (see _mesh_task)
+    if todo and (cfg.backend != "loky" or n > 1):  # one engine task per mesh (see _mesh_task): loky, Dask, Ray
         for status, _rows in _dispatch(cfg, todo, info, key, folder, n, on_done=lambda: bar.update(1)):
             counts[status] += 1
-    else:
-        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as measurer, \
-                ThreadPoolExecutor(max_workers=n) as pool:
-            for status, _rows in pool.map(lambda m: evaluate_mesh(cfg, m, info, key, folder, measurer), todo):
+    elif todo:  # one job: the meshes in turn, packing and metrics in one spawned process (bpy stays out of here)
+        with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as measurer:
+            for m in todo:
+                status, _rows = evaluate_mesh(cfg, m, info, key, folder, measurer)
                 counts[status] += 1
                 bar.update(1)
     bar.close()
