@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..training import pick_device, truncate_csv
 from ..checkpoint import load_checkpoint, save_checkpoint
 from .model import ArtUVConfig, ArtUVNet
 
@@ -57,12 +58,6 @@ class TrainConfig:
     model_overrides: dict = field(default_factory=dict)
 
 
-def pick_device(name: str):
-    import torch
-
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
 
 
 def model_from_checkpoint(path, map_location="cpu") -> tuple[ArtUVNet, dict]:
@@ -178,8 +173,8 @@ def train(cfg: TrainConfig) -> dict:
         log.writeheader()
         vlog.writeheader()
     if step > 0:  # a resumed log keeps only the rows up to the checkpoint's step
-        _truncate_csv(out / "log.csv", logf, step, LOG_FIELDS)
-        _truncate_csv(out / "val.csv", valf, step, VAL_FIELDS)
+        truncate_csv(out / "log.csv", logf, step, LOG_FIELDS)
+        truncate_csv(out / "val.csv", valf, step, VAL_FIELDS)
 
     def save(path: Path, with_optimizer: bool):
         state = {"format": FORMAT, "version": 1, "config": mcfg.as_dict(), "model": net.state_dict(),
@@ -245,18 +240,6 @@ def train(cfg: TrainConfig) -> dict:
     return summary
 
 
-def _truncate_csv(path: Path, handle, step: int, fields: list[str]) -> None:
-    """Drop rows after ``step`` (written after the last checkpoint of an interrupted run)."""
-    handle.flush()
-    rows = list(csv.DictReader(open(path)))
-    keep = [r for r in rows if int(r["step"]) <= step]
-    if len(keep) != len(rows):
-        handle.seek(0)
-        handle.truncate()
-        w = csv.DictWriter(handle, fields)
-        w.writeheader()
-        w.writerows(keep)
-        handle.flush()
 
 
 def plot_curves(run: Path) -> Path:

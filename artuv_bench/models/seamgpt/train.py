@@ -69,6 +69,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..training import pick_device, truncate_csv
 from ..checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .model import SeamGPT, SeamGPTConfig, sample_condition
 
@@ -163,14 +164,6 @@ def model_from_checkpoint(path, map_location="cpu") -> tuple[SeamGPT, dict]:
                               f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
     net.eval()
     return net, state
-
-
-def pick_device(name: str):
-    import torch
-
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
 
 
 # --------------------------------------------------------------------------------------------- data
@@ -443,8 +436,8 @@ def train(cfg: TrainConfig) -> dict:
         log.writeheader()
         vlog.writeheader()
     else:  # a resumed log keeps only the rows up to the checkpoint's step
-        _truncate_csv(out / "log.csv", logf, step, LOG_FIELDS)
-        _truncate_csv(out / "val.csv", valf, step, VAL_FIELDS)
+        truncate_csv(out / "log.csv", logf, step, LOG_FIELDS)
+        truncate_csv(out / "val.csv", valf, step, VAL_FIELDS)
 
     def save(path: Path, with_optimizer: bool):
         state = {"format": FORMAT, "version": 1, "config": mcfg.to_dict(), "model": net.state_dict(),
@@ -540,20 +533,6 @@ def _summary(cfg, mcfg, net, device, data_fp, objects, train_obj, val_obj, data_
         "load_seconds": load_seconds, "seconds_this_session": seconds,
         "seconds_training_total": float(sum(float(r["seconds"]) for r in rows)),
     }
-
-
-def _truncate_csv(path: Path, handle, step: int, fields: list[str]) -> None:
-    """Drop rows after ``step`` (written after the last checkpoint of an interrupted run)."""
-    handle.flush()
-    rows = list(csv.DictReader(open(path)))
-    keep = [r for r in rows if int(r["step"]) <= step]
-    if len(keep) != len(rows):
-        handle.seek(0)
-        handle.truncate()
-        w = csv.DictWriter(handle, fields)
-        w.writeheader()
-        w.writerows(keep)
-        handle.flush()
 
 
 def plot_curves(run: Path) -> Path:
