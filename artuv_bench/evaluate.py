@@ -16,10 +16,8 @@ hang, or garbage output becomes a failure row with its reason.
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
-import signal
 import subprocess
 import sys
 import tempfile
@@ -37,6 +35,7 @@ from .config import fingerprint
 from .metrics import METRICS, MetricInfo
 from .packing import PackSettings, pack
 from .store import write_json, write_table
+from .worker import run_worker
 
 RESULT_SCHEMA = pa.schema([
     ("method", pa.string()), ("method_version", pa.string()), ("benchmark", pa.string()),
@@ -91,29 +90,6 @@ class EvalConfig:
         return {"method": self.method, "method_version": method_version, "options": self.options or {},
                 "benchmark": self.benchmark.name, "benchmark_version": self.benchmark.version,
                 "protocol": self.benchmark.protocol, "seams": self.seams, "pack": pk.as_dict()}
-
-
-def _run_worker(task: dict, timeout: float) -> dict:
-    tpath = Path(task["out"]).with_suffix(".task.json")
-    tpath.write_text(json.dumps(task))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parent.parent),
-                                                        os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-m", "artuv_bench.worker", str(tpath)], cwd=Path(task["out"]).parent,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=env)
-    try:
-        _out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        return {"ok": False, "reason": "timeout", "detail": f"killed after {timeout:g} s"}
-    rpath = Path(task["out"]).with_suffix(".json")
-    if proc.returncode != 0 or not rpath.is_file():
-        sig = -proc.returncode if proc.returncode and proc.returncode < 0 else 0
-        what = f"killed by signal {signal.Signals(sig).name}" if sig else f"exit code {proc.returncode}"
-        tail = err.decode(errors="replace").strip().splitlines()[-3:]
-        reason = "memory_limit" if b"MemoryError" in err else "crashed"
-        return {"ok": False, "reason": reason, "detail": f"{what}: {' | '.join(tail)}"[:500]}
-    return json.loads(rpath.read_text())
 
 
 def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, float]:
@@ -184,7 +160,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
                 "protocol": cfg.benchmark.protocol, "seams": cfg.seams, "memory_mb": cfg.memory_mb,
                 "out": str(Path(tmp) / "result.npz"), "seam_cache": str(Path(cfg.out).resolve() / "_seams"),
                 "needs_seams": method_info.needs_seams, "default_seams": method_info.default_seams}  # seams are made before the method's code is contained
-        res = method_info.failure() or _run_worker(task, cfg.timeout)
+        res = method_info.failure() or run_worker(task, cfg.timeout)
         arrays = dict(np.load(task["out"])) if res.get("ok") else {}
     if not res.get("ok"):
         rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": res["reason"],
