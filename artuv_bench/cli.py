@@ -49,6 +49,9 @@ def cmd_curate(args) -> int:
     print(_summary_table(summary))
     print(f"\nfinal dataset: {card['final']['islands']} islands from {card['final']['objects']} objects "
           f"-> {out / 'dataset'}  (card: {out / 'dataset_card.md'})")
+    if args.gallery:
+        from .gallery import build_gallery
+        print(f"gallery: {build_gallery(out)['index']}")
     return 0
 
 
@@ -127,6 +130,16 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_gallery(args) -> int:
+    from .gallery import build_gallery
+
+    g = build_gallery(Path(args.run), args.out, rejected_per_reason=args.rejected_per_reason,
+                      max_kept=args.max_kept, seed=args.seed)
+    print(f"gallery: {g['kept_shown']} of {g['kept']} kept and {g['rejected_shown']} of {g['rejected']} rejected "
+          f"shown -> {g['index']}")
+    return 0
+
+
 def cmd_leaderboard(args) -> int:
     from .leaderboard import build
 
@@ -167,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--unwrap-backend", choices=["blender", "slim"], help="unwrap backend (overrides unwrap.backend)")
     _engine_args(c)
     c.add_argument("--quiet", action="store_true", help="no progress bars")
+    c.add_argument("--gallery", action="store_true", help="also write the HTML gallery (OUT/gallery/index.html)")
     c.set_defaults(func=cmd_curate)
 
     e = sub.add_parser("evaluate", help="run an unwrapper on a benchmark and write results")
@@ -214,6 +228,14 @@ def build_parser() -> argparse.ArgumentParser:
     lb.add_argument("--no-report", action="store_true", help="tables only, no HTML report")
     lb.add_argument("--report-meshes", type=int, default=12, help="meshes per benchmark in the visual report")
     lb.set_defaults(func=cmd_leaderboard)
+
+    g = sub.add_parser("gallery", help="a curation run -> a static HTML gallery of kept and rejected islands")
+    g.add_argument("run", metavar="DIR", help="curation run folder (artuv-bench curate --out DIR)")
+    g.add_argument("--out", help="output folder (default: DIR/gallery)")
+    g.add_argument("--rejected-per-reason", type=int, default=12, help="rejected cards shown per reason")
+    g.add_argument("--max-kept", type=int, default=600, help="kept cards shown at most (a sample beyond)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the deterministic samples")
+    g.set_defaults(func=cmd_gallery)
 
     sub.add_parser("methods", help="list the unwrappers").set_defaults(func=cmd_methods)
     sub.add_parser("benchmarks", help="list the benchmarks").set_defaults(func=cmd_benchmarks)
