@@ -1,11 +1,15 @@
 """``artuv-bench download``: fetch the benchmark's public meshes from their pinned sources.
 
-The package ships only metadata (``artuv_bench/data/manifest.csv``, a copy of the data root's
-``MANIFEST.csv``). Every row names a GitHub repository, a path in it and a 40-hex commit, so each file
-is fetched from ``{base}/{source_repo}/{commit}/{source_path}`` (``base`` defaults to
-``https://raw.githubusercontent.com``), checked against the manifest's sha256 and written to
+The package ships only metadata: ``artuv_bench/data/manifest.csv`` (a copy of the data root's
+``MANIFEST.csv``) and, for each folder with a manifest of its own (:data:`FOLDERS`: ``artist/realistic/``),
+a copy of that folder's ``MANIFEST.csv`` (``artuv_bench/data/realistic_manifest.csv``). Every row names a
+GitHub repository, a path in it and a 40-hex commit, so each file is fetched from
+``{base}/{source_repo}/{commit}/{source_path}`` (``base`` defaults to ``https://raw.githubusercontent.com``;
+every path segment percent-encoded), checked against the manifest's sha256 and written to
 ``{out}/{file}``. The result is a data root like ``../shared/data``: the same layout, a ``MANIFEST.csv``
-listing the files that are present and verified, and a short ``README.md``.
+listing the top-level files that are present and verified, and a short ``README.md``; a folder of
+:data:`FOLDERS` gets its own ``MANIFEST.csv`` (its rows that are present and verified, in its shipped
+manifest's columns and line ends) and ``README.md``, and the top-level ``MANIFEST.csv`` does not list it.
 
 Writes are atomic (``<name>.part`` then ``os.replace``), files already present with the right sha256 are
 skipped (so an interrupted run resumes), transient errors are retried with exponential backoff, and one
@@ -29,6 +33,7 @@ import time
 import urllib.error
 import urllib.parse
 import urllib.request
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -47,7 +52,39 @@ SETS: dict[str, tuple[str, ...] | None] = {
     "fam": ("fam/",),
     "base-meshes": ("artist/base-meshes/",),
     "misc": ("artist/misc/",),
+    "realistic": ("artist/realistic/",),
     "all": None,
+}
+
+
+@dataclass(frozen=True)
+class Folder:
+    """A folder of the data root with a ``MANIFEST.csv`` of its own (the top-level one does not list it)."""
+    prefix: str          # ``file`` prefix of its rows, e.g. ``artist/realistic/``
+    shipped: str         # its manifest's copy in ``artuv_bench/data``
+    lineterminator: str  # that manifest's line ends (kept: a complete download writes it byte for byte)
+    set_name: str        # the set of :data:`SETS` that fetches it
+    title: str           # heading of the README.md written there
+    about: str           # what its README says about loading the files
+
+
+FOLDERS: tuple[Folder, ...] = (
+    Folder("artist/realistic/", "realistic_manifest.csv", "\r\n", "realistic",
+           "artist/realistic — realistic textured models with artist-made UVs",
+           "Image textures are not part of the manifest: materials still name their images, and the models "
+           "load with\ngeometry and UVs but without images. COLLADA (`.dae`) files need pycollada to load with "
+           "trimesh; a\nDraco-compressed glTF needs DracoPy. The manifest's `notes` column flags these and UV "
+           "layouts that tile or\noverlap."),
+)
+
+#: One line per set for ``artuv-bench download --help``.
+SET_HELP = {
+    "fam": "fam/: the 15 FAM benchmark meshes (OBJ/PLY, geometry only)",
+    "base-meshes": "artist/base-meshes/: CC0 GLB objects with hand-made UVs",
+    "misc": "artist/misc/: well-known textured models in other formats and layouts",
+    "realistic": "artist/realistic/: realistic models (COLLADA, OBJ, glTF) with their .bin/.mtl\n"
+                 "               companions; its own MANIFEST.csv and README.md",
+    "all": "every set above",
 }
 
 REQUIRED_COLUMNS = ("file", "source_repo", "source_path", "commit", "sha256")
@@ -58,6 +95,8 @@ _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 _CHUNK = 1 << 20
 #: HTTP statuses worth retrying (everything else, 404 included, is final).
 _RETRY_STATUS = {408, 425, 429, 500, 502, 503, 504}
+#: What raw.githubusercontent.com serves for a file kept in Git LFS (the pointer, not the file).
+_LFS_POINTER = b"version https://git-lfs.github.com/spec/"
 
 Row = dict[str, str]
 
@@ -66,8 +105,18 @@ Row = dict[str, str]
 
 
 def shipped_manifest():
-    """The manifest shipped as package data (an ``importlib.resources`` Traversable)."""
+    """The top-level manifest shipped as package data (an ``importlib.resources`` Traversable)."""
     return resources.files("artuv_bench.data") / "manifest.csv"
+
+
+def shipped_manifests() -> list:
+    """Every shipped manifest: the top-level one, then one per folder of :data:`FOLDERS`."""
+    return [shipped_manifest(), *(resources.files("artuv_bench.data") / f.shipped for f in FOLDERS)]
+
+
+def folder_of(file: str) -> Folder | None:
+    """The folder of :data:`FOLDERS` whose own manifest lists ``file`` (``None``: the top-level one)."""
+    return next((f for f in FOLDERS if file.startswith(f.prefix)), None)
 
 
 def _cell(v: Any) -> str:
@@ -88,11 +137,18 @@ def _read_csv_text(text: str) -> list[Row]:
 def load_manifest(manifest: Any = None) -> list[Row]:
     """Manifest rows as ``list[dict[str, str]]`` (empty cells are ``""``).
 
-    ``manifest`` may be ``None`` (the shipped copy), a path to a CSV, a pandas DataFrame or an iterable
-    of mappings (e.g. ``csv.DictReader`` rows). Raises ``ValueError`` when a required column is missing.
+    ``manifest`` may be ``None`` (every shipped manifest, top-level rows first), a path to a CSV, a
+    pandas DataFrame or an iterable of mappings (e.g. ``csv.DictReader`` rows). Raises ``ValueError``
+    when a required column is missing.
     """
     if manifest is None:
-        rows = _read_csv_text(shipped_manifest().read_text(encoding="utf-8"))
+        rows = []
+        for m in shipped_manifests():
+            part = _read_csv_text(m.read_text(encoding="utf-8"))
+            missing = [c for c in REQUIRED_COLUMNS if part and c not in part[0]]
+            if missing:
+                raise ValueError(f"shipped {m.name} lacks column(s) {', '.join(missing)}")
+            rows += part
     elif isinstance(manifest, (str, os.PathLike)):
         rows = _read_csv_text(Path(manifest).read_text(encoding="utf-8"))
     elif hasattr(manifest, "to_dict") and hasattr(manifest, "columns"):  # pandas DataFrame
@@ -113,7 +169,8 @@ def load_manifest(manifest: Any = None) -> list[Row]:
 
 
 def select(rows: list[Row], which: str | Iterable[str] = "all") -> list[Row]:
-    """Rows of the named set(s) (``fam``, ``base-meshes``, ``misc``, ``all``), manifest order kept."""
+    """Rows of the named set(s) (``fam``, ``base-meshes``, ``misc``, ``realistic``, ``all``), manifest order
+    kept."""
     names = [which] if isinstance(which, str) else list(which)
     unknown = [n for n in names if n not in SETS]
     if unknown or not names:
@@ -277,6 +334,14 @@ def _unlink(p: Path) -> None:
         pass
 
 
+def _is_lfs_pointer(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(_LFS_POINTER)) == _LFS_POINTER
+    except OSError:
+        return False
+
+
 def _download_one(row: Row, out: Path, base_url: str, retries: int, backoff: float, timeout: float,
                   on_bytes) -> FileResult:
     file = row["file"]
@@ -328,7 +393,12 @@ def _download_one(row: Row, out: Path, base_url: str, retries: int, backoff: flo
             on_bytes(-got)
             return FileResult(file, "failed", url, f"cannot write {part}: {exc}", attempts=attempt)
         if digest != want:
+            lfs = size < 1024 and _is_lfs_pointer(part)
             _unlink(part)
+            if lfs:
+                return FileResult(file, "failed", url, "the server sent a Git LFS pointer, not the file (the "
+                                  "source repository keeps it in Git LFS; fetch it from an LFS-aware mirror "
+                                  "with --base-url)", bytes=size, attempts=attempt)
             if expected is not None and size < expected and attempt <= retries:  # cut short: try again
                 reason = f"truncated ({size} of {expected} bytes)"
                 on_bytes(-got)
@@ -353,13 +423,14 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(part, path)
 
 
-def manifest_text(rows: list[Row]) -> str:
-    """Rows as CSV text (same dialect as the shipped manifest: minimal quoting, ``\\n`` line ends)."""
+def manifest_text(rows: list[Row], lineterminator: str = "\n") -> str:
+    """Rows as CSV text (the shipped manifests' dialect: minimal quoting; ``\\n`` line ends unless told)."""
     fields: list[str] = []
     for r in rows:
         fields += [k for k in r if k not in fields]
     buf = io.StringIO(newline="")
-    w = csv.DictWriter(buf, fieldnames=fields or list(REQUIRED_COLUMNS), lineterminator="\n", restval="")
+    w = csv.DictWriter(buf, fieldnames=fields or list(REQUIRED_COLUMNS), lineterminator=lineterminator,
+                       restval="")
     w.writeheader()
     w.writerows(rows)
     return buf.getvalue()
@@ -383,6 +454,7 @@ def _present_rows(rows: list[Row], out: Path, verified: set[str]) -> list[Row]:
 
 
 def _readme(summary: DownloadSummary, present: int, total: int) -> str:
+    folders = ", ".join(f"`{f.prefix}`" for f in FOLDERS)
     return f"""{README_MARKER}
 # artuv-bench data root
 
@@ -392,32 +464,94 @@ from the public repository, path and commit that `MANIFEST.csv` names for it, fr
 sha256. Licenses are as the manifest's `license` column states; they are those of the source repositories
 and the original model authors, not of artuv-bench.
 
-`MANIFEST.csv` lists the {present} of the {total} known files that are present and verified here. Run
-`artuv-bench download all --out {summary.out}` to fetch the rest (files already present are skipped).
+`MANIFEST.csv` lists the {present} of the {total} known top-level files that are present and verified here.
+Run `artuv-bench download all --out {summary.out}` to fetch the rest (files already present are skipped).
 Point the project at this folder with `ARTUV_BENCH_DATA={summary.out}`.
 
 Sets: `fam/` (the 15 FAM benchmark meshes), `artist/base-meshes/` (CC0 GLB objects with hand-made UVs),
 `artist/misc/` (textured models in other formats and layouts; their image textures are not part of the
-manifest, so OBJ/glTF files load with geometry and UVs but without images).
+manifest, so OBJ/glTF files load with geometry and UVs but without images), `artist/realistic/`
+(realistic textured models from robot simulators, engine demos and glTF samples, with their `.bin`
+buffers and `.mtl` materials but without image textures).
+
+{folders} keep a `MANIFEST.csv` and `README.md` of their own; the top-level `MANIFEST.csv` does not list
+them.
 """
+
+
+def _folder_readme(folder: Folder, summary: DownloadSummary, present: list[Row], total: list[Row]) -> str:
+    meshes = [r for r in present if r.get("role") == "mesh"]
+    companions = len(present) - len(meshes)
+    size = sum(int(r["bytes"]) for r in present if r.get("bytes", "").isdigit())
+    formats = Counter(PurePosixPath(r["file"]).suffix.lower().lstrip(".") for r in meshes)
+    sources: dict[tuple[str, str], int] = Counter((r["source_repo"], r["commit"]) for r in present)
+    table = "\n".join(f"| {repo} | `{commit}` | {n} |" for (repo, commit), n in
+                      sorted(sources.items(), key=lambda kv: (-kv[1], kv[0])))
+    cc_by = sum("CC-BY" in r.get("license", "") for r in meshes)
+    fmt = ", ".join(f"{k} {n}" for k, n in formats.most_common()) or "none"
+    return f"""{README_MARKER}
+# {folder.title}
+
+Written by `artuv-bench download` (artuv-bench {__version__}). Every file here was fetched unchanged from
+the public repository, path and commit that this folder's `MANIFEST.csv` names for it, from
+`{summary.base_url}/{{source_repo}}/{{commit}}/{{source_path}}`, and checked against its sha256.
+`file` in that manifest is relative to the data root. The top-level `MANIFEST.csv` does not list this
+folder.
+
+`MANIFEST.csv` lists the {len(present)} of the {len(total)} known files that are present and verified here:
+{len(meshes)} model files ({fmt}) and {companions} companion files (glTF `.bin` buffers and OBJ `.mtl`
+materials, `role` `buffer` or `material`), {size:,} bytes. Run
+`artuv-bench download {folder.set_name} --out {summary.out}` to fetch the rest (files already present are
+skipped).
+
+{folder.about}
+
+Licences are as the `license` column states, with the file that states them; they are those of the source
+repositories and the original authors, not of artuv-bench. {cc_by} of the model files here are CC-BY:
+give the credit the `license` column carries wherever they are redistributed or shown.
+
+| repository | commit | files |
+|---|---|---|
+{table}
+"""
+
+
+def _write_if_changed(path: Path, text: str) -> None:
+    if not (path.is_file() and path.read_bytes() == text.encode("utf-8")):
+        _write_atomic(path, text)
+
+
+def _write_readme(path: Path, text: str) -> None:
+    """Write ``README.md`` unless one not written by this command (no marker line) is there."""
+    if not path.exists() or path.read_text(encoding="utf-8", errors="replace").startswith(README_MARKER):
+        _write_if_changed(path, text)
 
 
 def write_root_files(rows: list[Row], summary: DownloadSummary) -> list[Row]:
     """Write ``MANIFEST.csv`` (rows present and verified) and ``README.md`` at ``summary.out``.
 
-    A ``README.md`` not written by this command (no marker line) is left alone.
+    Rows of a folder of :data:`FOLDERS` go to that folder's own ``MANIFEST.csv`` (written with its
+    shipped manifest's line ends, beside a ``README.md``) once any of its files is present, not to the
+    top-level one. A ``README.md`` not written by this command (no marker line) is left alone. Returns
+    every row present and verified, in manifest order.
     """
     out = summary.out
     out.mkdir(parents=True, exist_ok=True)
     verified = {r.file for r in summary.results if r.status in ("downloaded", "skipped")}
     present = _present_rows(rows, out, verified)
-    text = manifest_text(present)
-    target = out / "MANIFEST.csv"
-    if not (target.is_file() and target.read_text(encoding="utf-8") == text):
-        _write_atomic(target, text)
-    readme = out / "README.md"
-    if not readme.exists() or readme.read_text(encoding="utf-8", errors="replace").startswith(README_MARKER):
-        _write_atomic(readme, _readme(summary, len(present), len(rows)))
+    for folder in FOLDERS:
+        mine = [r for r in rows if folder_of(r.get("file", "")) is folder]
+        here = [r for r in present if folder_of(r.get("file", "")) is folder]
+        fdir = out.joinpath(*PurePosixPath(folder.prefix).parts)
+        if not here and not (fdir / "MANIFEST.csv").is_file():
+            continue  # nothing of this folder was ever fetched: leave no empty folder behind
+        fdir.mkdir(parents=True, exist_ok=True)
+        _write_if_changed(fdir / "MANIFEST.csv", manifest_text(here, folder.lineterminator))
+        _write_readme(fdir / "README.md", _folder_readme(folder, summary, here, mine))
+    top = [r for r in rows if folder_of(r.get("file", "")) is None]
+    top_present = [r for r in present if folder_of(r.get("file", "")) is None]
+    _write_if_changed(out / "MANIFEST.csv", manifest_text(top_present))
+    _write_readme(out / "README.md", _readme(summary, len(top_present), len(top)))
     return present
 
 
@@ -517,8 +651,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``download`` on an ``argparse`` subparsers object (``set_defaults(func=cmd_download)``)."""
     d = subparsers.add_parser(
         "download", help="fetch the benchmark's public meshes from their pinned GitHub sources",
-        description="Fetch the files of a set from the repositories and commits that the shipped manifest "
-                    "names, verify each sha256 and lay them out as a data root.")
+        description="Fetch the files of a set from the repositories and commits that the shipped manifests "
+                    "name, verify each sha256 and lay them out as a data root.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="sets:\n" + "\n".join(f"  {n:<12} {SET_HELP.get(n, '')}" for n in SETS)
+               + "\n\nexamples:\n  artuv-bench download fam base-meshes --out data\n"
+                 "  artuv-bench download realistic --out data\n"
+                 "  artuv-bench download all --dry-run")
     d.add_argument("sets", nargs="+", choices=list(SETS), metavar="SET",
                    help=f"one or more of: {', '.join(SETS)}")
     d.add_argument("--out", help=f"data root to write (default: ${DATA_ENV} if set, else ./data)")
@@ -528,7 +667,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     d.add_argument("--backoff", type=float, default=1.0,
                    help="seconds before the first retry, doubled each time (default: 1)")
     d.add_argument("--timeout", type=float, default=60.0, help="socket timeout in seconds (default: 60)")
-    d.add_argument("--manifest", help="CSV to use instead of the shipped manifest")
+    d.add_argument("--manifest", help="CSV to use instead of the shipped manifests")
     d.add_argument("--dry-run", action="store_true", help="list the URLs and problems; fetch nothing")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_download)
