@@ -29,6 +29,10 @@ def cmd_curate(args) -> int:
         overrides["run"] = {"shard_size": args.shard_size}
     if args.unwrap_backend:
         overrides["unwrap"] = {"backend": args.unwrap_backend}
+    for item in args.set or []:
+        from .config import parse_override
+        section, key, value = parse_override(item)
+        overrides.setdefault(section, {})[key] = value
     cfg = load_config(config, overrides)
     out = Path(args.out)
     source = args.source
@@ -177,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--manifest", help="CSV with file,sha256[,license] to verify a folder source against")
     c.add_argument("--root", help="where an Objaverse-XL table's files live (default: beside the table)")
     c.add_argument("--shard-size", type=int, help="objects per shard (overrides the config)")
+    c.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override one config value (TOML syntax), e.g. --set unwrap.iterations=100; repeatable")
     c.add_argument("--unwrap-backend", choices=["blender", "slim"], help="unwrap backend (overrides unwrap.backend)")
     _engine_args(c)
     c.add_argument("--quiet", action="store_true", help="no progress bars")

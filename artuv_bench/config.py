@@ -24,8 +24,9 @@ DEFAULTS: dict = {
         "overlap_rel_area": 1e-6,
         "drop_cross_island_overlap": False,
     },
-    "unwrap": {"backend": "blender", "iterations": 10, "timeout_s": 120.0},
+    "unwrap": {"backend": "blender", "iterations": 640, "tolerance": 1e-5, "first_round": 10, "timeout_s": 120.0},
     "score": {
+        "alignment": "rotate",
         "resolution": 256,
         "style": "silhouette",
         "allow_reflection": True,
@@ -67,3 +68,16 @@ def fingerprint(*parts) -> str:
     """Stable short hash of JSON-serialisable parts."""
     blob = json.dumps(parts, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def parse_override(item: str) -> tuple[str, str, object]:
+    """``"section.key=value"`` (value in TOML syntax; a bare word is a string) -> ``(section, key, value)``."""
+    name, sep, raw = item.partition("=")
+    section, dot, key = name.strip().partition(".")
+    if not sep or not dot or not section or not key:
+        raise ValueError(f"override {item!r} must look like section.key=value")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return section, key, value

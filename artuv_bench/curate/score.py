@@ -1,8 +1,10 @@
-"""Stage 5: SSIM between renders of the artist UV and the aligned Minimum Stretch UV.
+"""Stage 5: SSIM between renders of the artist UV and the Minimum Stretch UV.
 
-Both layouts are centred, scaled to RMS radius 1, the unwrap is mirrored if the
-artist island is mirrored and rotated onto the artist UV (Horn), then both are
-drawn in one shared square frame and compared with scikit-image's SSIM.
+The paper (Sec. 3) says only that SSIM compares the Minimum Stretch result with the
+original UV.  How the two are placed before rendering is ours, and explicit config:
+``[score] alignment`` (``none``, ``box``, ``translate_scale``, ``rotate`` = Horn, see
+:func:`placed`), ``allow_reflection``, ``style`` (``silhouette``, ``normals``, ``both``)
+and ``resolution``; both are drawn in one frame and compared with scikit-image's SSIM.
 
 :func:`structural_similarity` gives scikit-image's value bit for bit but filters only the
 bounding box of the drawn pixels (see its docstring); the stage's tables do not depend on it.
@@ -119,21 +121,88 @@ def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float
     return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
 
 
+ALIGNMENTS = ("none", "box", "translate_scale", "rotate")
+SCORE_STYLES = ("silhouette", "normals", "both")
+
+
+def unit_tile(uv: np.ndarray) -> np.ndarray:
+    """Shift a layout by whole texture tiles so its box centre lies in ``[0, 1)^2``.
+
+    A tiling texture repeats every unit, so a whole-tile shift keeps what the island samples;
+    it puts islands laid out on other tiles (UDIM-style or repeated textures) where
+    ``alignment = "none"`` can see them.
+    """
+    centre = (uv.min(axis=0) + uv.max(axis=0)) / 2
+    return uv - np.floor(centre)
+
+
+def unit_box(uv: np.ndarray) -> np.ndarray:
+    """Translate and uniformly scale a layout into the unit square (its box's longer side = 1)."""
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    side = float((hi - lo).max()) or 1.0
+    return (uv - lo) / side + (1.0 - (hi - lo) / side) / 2
+
+
+def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignment: str,
+           allow_reflection: bool) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+    """The two layouts as compared: ``(artist, unwrap, unit_frame, reflected)``.
+
+    ``none``: the artist UV where the artist put it (whole-tile shifted into the unit square,
+    :func:`unit_tile`) and the unwrap as its backend placed it in the unit square (fitted to
+    the square by its box, which is what Blender's own packing does to one island);
+    ``box``: each layout fitted to the unit square by its own box; ``translate_scale``:
+    both centred and scaled to RMS radius 1; ``rotate``: then the unwrap rotated onto the artist
+    UV (Horn).  Mirroring (``allow_reflection``, by winding) applies to every alignment but
+    ``none``.  ``unit_frame``: render in the fixed unit-square frame rather than a frame
+    fitted around both.
+    """
+    from ..align import normalise
+    from ..geometry import orientation
+
+    if alignment not in ALIGNMENTS:
+        raise ValueError(f"unknown score alignment {alignment!r}; choose from {ALIGNMENTS}")
+    if alignment == "none":
+        return unit_tile(uv_artist), unit_box(uv_unwrap), True, False
+    reflected = bool(allow_reflection and orientation(uv_unwrap, F) * orientation(uv_artist, F) < 0)
+    src = uv_unwrap * np.array([-1.0, 1.0]) if reflected else uv_unwrap
+    if alignment == "box":
+        return unit_box(uv_artist), unit_box(src), True, reflected
+    if alignment == "translate_scale":
+        return normalise(uv_artist), normalise(src), False, reflected
+    al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
+    return al.target, al.source, False, al.reflected
+
+
 def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: np.ndarray, *,
                resolution: int = 256, style: str = "silhouette", allow_reflection: bool = True,
-               margin_px: int = 4) -> dict:
-    """Align, render both, SSIM.  Returns ``ssim``, ``l1_aligned``, ``rotation_deg``, ``reflected``."""
+               margin_px: int = 4, alignment: str = "rotate") -> dict:
+    """Place both layouts (:func:`placed`), render both, SSIM.
+
+    Returns ``ssim`` and, whatever the alignment, the similarity fit of the unwrap onto the
+    artist UV: ``l1_aligned`` (mean per-vertex L1 after it, RMS-radius units),
+    ``rotation_deg`` (its rotation), ``reflected``.  ``style = "both"`` is the mean of the
+    silhouette and the normals SSIM.
+    """
+    if style not in SCORE_STYLES:
+        raise ValueError(f"unknown score style {style!r}; choose from {SCORE_STYLES}")
     al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
-    origin, scale = frame(al.source, al.target, resolution=resolution, margin_px=margin_px)
-    kw = dict(style=style, V=V, origin=origin, scale=scale)
-    a, b = render_uv(np.stack([al.target, al.source]), F, resolution, **kw)  # one rasteriser call
-    ssim = structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None)
-    return {"ssim": float(ssim), "l1_aligned": al.l1, "rotation_deg": al.angle_deg, "reflected": al.reflected}
+    target, source, unit, _ = placed(uv_unwrap, uv_artist, F, alignment, allow_reflection)
+    if unit:
+        scale = float(resolution - 2 * margin_px)
+        origin = np.full(2, -margin_px / scale)
+    else:
+        origin, scale = frame(source, target, resolution=resolution, margin_px=margin_px)
+    values = []
+    for st in (("silhouette", "normals") if style == "both" else (style,)):
+        a, b = render_uv(np.stack([target, source]), F, resolution, style=st, V=V, origin=origin, scale=scale)
+        values.append(structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None))
+    return {"ssim": float(np.mean(values)), "l1_aligned": al.l1, "rotation_deg": al.angle_deg,
+            "reflected": al.reflected}
 
 
 class Score(Stage):
     name = "score"
-    version = "1"
+    version = "2"
     inputs = ("split", "unwrap")
     schema = pa.schema([
         ("island_id", pa.string()), ("object_id", pa.string()), ("ssim", pa.float64()),
@@ -160,7 +229,8 @@ class Score(Stage):
             row = {"island_id": iid, "object_id": oid}
             try:
                 row.update(ssim_score(V, F, uv, uvm, resolution=c["resolution"], style=c["style"],
-                                      allow_reflection=c["allow_reflection"], margin_px=c["margin_px"]))
+                                      allow_reflection=c["allow_reflection"], margin_px=c["margin_px"],
+                                      alignment=c["alignment"]))
                 row.update(status())
             except Exception as exc:
                 row.update(ssim=float("nan"), l1_aligned=float("nan"), rotation_deg=float("nan"), reflected=False)

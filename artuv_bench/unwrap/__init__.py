@@ -1,16 +1,29 @@
 """Chart parameterizers used by curation: Blender's Minimum Stretch and libigl's SLIM.
 
-``unwrap_chart(V, F, backend, iterations) -> ChartUV``; failures raise
+``unwrap_chart(V, F, backend, iterations, tolerance=...) -> ChartUV``; failures raise
 :class:`UnwrapError` with a stable reason, including the ones Blender reports
 only as a console warning.
+
+Convergence.  Both backends minimise the symmetric Dirichlet energy (SLIM).  With
+``tolerance == 0`` the solver runs exactly ``iterations`` iterations (Blender's
+default is 10, which is often far from converged).  With ``tolerance > 0`` it runs
+in rounds of ``first_round, 2 first_round, 4 first_round, ...`` total iterations, never
+more than ``iterations`` (the budget), and stops after the first round whose energy
+changed by at most ``tolerance`` relative to the round before.  The energy is
+:func:`sd_energy`, the scale-free symmetric Dirichlet energy (4 = isometric), so
+Blender's arbitrary output scale does not enter it.  Blender's operator cannot be
+warm-started, so each Blender round is a fresh solve with more iterations (a round
+of ``k`` costs ``k`` iterations: total work at most twice the last round); libigl's
+SLIM continues from the previous round.  A chart still changing when the budget
+is spent raises :class:`NotConverged`, which carries the layout reached.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..geometry import signed_areas_2d
+from ..geometry import signed_areas_2d, triangle_areas_3d
 
 
 class UnwrapError(RuntimeError):
@@ -22,10 +35,48 @@ class UnwrapError(RuntimeError):
 @dataclass
 class ChartUV:
     uv: np.ndarray          # (n, 2) float64, one UV per chart vertex
-    call_seconds: float     # time inside the backend's own solve call
+    call_seconds: float     # time inside the backend's own solve calls (all rounds)
+    iterations: int = 0     # solver iterations of the returned layout
+    energy: float = float("nan")      # sd_energy of the returned layout
+    rel_change: float = float("nan")  # relative energy change of the last round (NaN: one round)
+    converged: bool = False           # the stopping rule was met (False for a fixed budget)
+    rounds: list = field(default_factory=list)  # (iterations, energy) per round
+
+
+class NotConverged(UnwrapError):
+    """The budget was spent while the energy still changed by more than the tolerance."""
+
+    def __init__(self, result: ChartUV, tolerance: float) -> None:
+        super().__init__("unwrap_not_converged",
+                         f"energy still changed by {result.rel_change:.2e} (> {tolerance:g}) after "
+                         f"{result.iterations} iterations")
+        self.result = result
 
 
 BACKENDS = ("blender", "slim")
+
+
+def sd_energy(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> float:
+    """Area-weighted symmetric Dirichlet energy at the best global UV scale (>= 4; 4 = isometric).
+
+    With ``A = sum_f a_f (s1^2 + s2^2)`` and ``B = sum_f a_f (s1^-2 + s2^-2)`` (``a_f`` the 3D
+    area, ``s`` the singular values of the face Jacobian), scaling the UV by ``t`` gives
+    ``(t^2 A + B / t^2) / sum a_f``, smallest at ``t^4 = B / A``: ``2 sqrt(A B) / sum a_f``.
+    A UV-degenerate face (``s2 = 0``) makes it infinite; 3D-degenerate faces do not count.
+    """
+    from ..metrics.jacobian import face_jacobians, singular_values
+
+    J, valid = face_jacobians(V[F], uv[F])
+    s1, s2, _ = singular_values(J)
+    a = triangle_areas_3d(V, F)[valid]
+    s1, s2 = s1[valid], s2[valid]
+    if not len(a) or a.sum() <= 0:
+        return float("nan")
+    if (s2 <= 0).any():
+        return float("inf")
+    A = float((a * (s1 ** 2 + s2 ** 2)).sum())
+    B = float((a * (s1 ** -2.0 + s2 ** -2.0)).sum())
+    return 2.0 * np.sqrt(A * B) / float(a.sum())
 
 
 def check_uv(uv: np.ndarray, F: np.ndarray, backend: str) -> np.ndarray:
@@ -40,14 +91,51 @@ def check_uv(uv: np.ndarray, F: np.ndarray, backend: str) -> np.ndarray:
     return uv
 
 
-def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterations: int = 10) -> ChartUV:
-    """Parameterize one disk-topology chart ``V (n,3)``, ``F (m,3)``."""
+def schedule(iterations: int, tolerance: float, first_round: int = 10) -> list[int]:
+    """Total iterations after each round: ``[iterations]`` for a fixed budget, else doubling."""
+    iterations = int(iterations)
+    if iterations < 1:
+        raise ValueError(f"unwrap iterations must be at least 1, not {iterations}")
+    if tolerance <= 0:
+        return [iterations]
+    out, k = [], max(1, min(int(first_round), iterations))
+    while k < iterations:
+        out.append(k)
+        k *= 2
+    return out + [iterations]
+
+
+def relative_change(before: float, after: float) -> float:
+    if not (np.isfinite(before) and np.isfinite(after)):
+        return 0.0 if before == after else float("inf")
+    return abs(before - after) / max(abs(after), 1e-300)
+
+
+def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterations: int = 10,
+                 tolerance: float = 0.0, first_round: int = 10) -> ChartUV:
+    """Parameterize one disk-topology chart ``V (n,3)``, ``F (m,3)`` (module docstring: convergence)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown unwrap backend {backend!r}; choose from {BACKENDS}")
+    plan = schedule(iterations, tolerance, first_round)
     if backend == "blender":
         from .blender import minimum_stretch
-        uv, secs = minimum_stretch(V, F, iterations)
-    elif backend == "slim":
-        from .slim import slim
-        uv, secs = slim(V, F, iterations)
+
+        def rounds():
+            for k in plan:
+                yield k, minimum_stretch(V, F, k)
     else:
-        raise ValueError(f"unknown unwrap backend {backend!r}; choose from {BACKENDS}")
-    return ChartUV(check_uv(uv, F, backend), secs)
+        from .slim import slim_rounds
+        rounds = lambda: zip(plan, slim_rounds(V, F, plan))  # noqa: E731
+    secs, history, res = 0.0, [], None
+    for k, (uv, s) in rounds():
+        secs += s
+        uv = check_uv(uv, F, backend)
+        energy = sd_energy(V, F, uv)
+        change = relative_change(history[-1][1], energy) if history else float("nan")
+        history.append((k, energy))
+        res = ChartUV(uv, secs, k, energy, change, bool(tolerance > 0 and change <= tolerance), list(history))
+        if res.converged:
+            break
+    if tolerance > 0 and not res.converged:
+        raise NotConverged(res, tolerance)
+    return res

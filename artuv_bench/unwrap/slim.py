@@ -1,18 +1,21 @@
 """libigl's SLIM (symmetric Dirichlet) from a Tutte-style harmonic initialisation.
 
 The same energy as Blender's Minimum Stretch; an explicit alternative backend
-for machines without ``bpy`` and for cross-checking it.
+for machines without ``bpy`` and for cross-checking it.  :func:`slim_rounds`
+continues one solver state over rounds (no restart), for the convergence rule of
+:mod:`artuv_bench.unwrap`.
 """
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
 from . import UnwrapError
 
 
-def slim(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
+def _precompute(V: np.ndarray, F: np.ndarray):
     import igl
 
     V = np.asfortranarray(V, dtype=np.float64)
@@ -20,12 +23,31 @@ def slim(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray
     bnd = igl.boundary_loop(F64)
     if len(bnd) < 3:
         raise UnwrapError("slim_no_boundary", "the chart has no boundary loop")
-    t0 = time.perf_counter()
     bnd_uv = igl.map_vertices_to_circle(V, np.ascontiguousarray(bnd, dtype=np.int32))
     init = igl.harmonic(np.ascontiguousarray(V), F64, bnd, np.ascontiguousarray(bnd_uv), 1)
     init = np.asfortranarray(init, dtype=np.float64)
-    data = igl.slim_precompute(V, np.asfortranarray(F, dtype=np.int32), init,
+    return igl.slim_precompute(V, np.asfortranarray(F, dtype=np.int32), init,
                                igl.MappingEnergyType.SYMMETRIC_DIRICHLET,
                                np.zeros(0, dtype=np.int32), np.zeros((0, 2), order="F"), 0.0)
-    uv = igl.slim_solve(data, int(iterations))
-    return np.asarray(uv, dtype=np.float64)[:, :2].copy(), time.perf_counter() - t0
+
+
+def slim_rounds(V: np.ndarray, F: np.ndarray, totals: list[int]) -> Iterator[tuple[np.ndarray, float]]:
+    """Yield ``(uv (n, 2), seconds)`` after each total iteration count in ``totals`` (ascending).
+
+    The first round's seconds include the harmonic initialisation and the precomputation.
+    """
+    import igl
+
+    t0 = time.perf_counter()
+    data = _precompute(V, F)
+    done = 0
+    for total in totals:
+        uv = igl.slim_solve(data, int(total - done))
+        done = total
+        t1 = time.perf_counter()
+        yield np.asarray(uv, dtype=np.float64)[:, :2].copy(), t1 - t0
+        t0 = t1
+
+
+def slim(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
+    return next(slim_rounds(V, F, [int(iterations)]))

@@ -1,0 +1,139 @@
+"""Minimum Stretch to convergence, and the scoring procedure's explicit choices (issue 11)."""
+import numpy as np
+import pytest
+
+from artuv_bench.config import load_config, parse_override
+from artuv_bench.curate.score import placed, ssim_score, unit_box, unit_tile
+from artuv_bench.shapes import bent_strip, grid
+from artuv_bench.unwrap import NotConverged, relative_change, schedule, sd_energy, unwrap_chart
+
+
+def rot(deg):
+    t = np.radians(deg)
+    return np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+
+
+def test_sd_energy_is_four_for_an_isometry_at_any_scale_and_rotation():
+    P, F = grid(4, 3)
+    V = np.c_[P, np.zeros(len(P))]
+    for uv in (P, 7.5 * P @ rot(33).T + 2, 0.01 * P):
+        assert sd_energy(V, F, uv) == pytest.approx(4.0, abs=1e-12)
+
+
+def test_sd_energy_of_a_uniform_stretch_by_hand():
+    # u = 2x, v = y on a flat sheet: s1 = 2, s2 = 1.  A = 5, B = 1.25 per unit area, min over the
+    # global scale 2 sqrt(A B) = 2 sqrt(6.25) = 5.
+    P, F = grid(3, 3)
+    V = np.c_[P, np.zeros(len(P))]
+    assert sd_energy(V, F, P * [2.0, 1.0]) == pytest.approx(5.0, abs=1e-12)
+    collapsed = P.copy()
+    collapsed[:, 1] = 0
+    assert sd_energy(V, F, collapsed) == np.inf
+
+
+def test_schedule_doubles_up_to_the_budget():
+    assert schedule(10, 0.0) == [10]
+    assert schedule(100, 1e-5) == [10, 20, 40, 80, 100]
+    assert schedule(640, 1e-5) == [10, 20, 40, 80, 160, 320, 640]
+    assert schedule(5, 1e-5, first_round=10) == [5]
+    with pytest.raises(ValueError):
+        schedule(0, 0.0)
+    assert relative_change(4.0, 4.0) == 0.0 and relative_change(np.inf, 4.0) == np.inf
+
+
+@pytest.mark.parametrize("backend", ["blender", "slim"])
+def test_a_fixed_budget_runs_exactly_that_many_iterations(backend):
+    m = bent_strip()
+    res = unwrap_chart(m.V, m.F, backend, iterations=10)
+    assert res.iterations == 10 and not res.converged and np.isnan(res.rel_change)
+    assert res.rounds == [(10, res.energy)] and res.energy >= 4.0
+
+
+@pytest.mark.parametrize("backend", ["blender", "slim"])
+def test_convergence_stops_when_the_energy_stops_changing(backend):
+    m = bent_strip(bend=2.5)
+    res = unwrap_chart(m.V, m.F, backend, iterations=640, tolerance=1e-5)
+    assert res.converged and res.rel_change <= 1e-5
+    assert res.iterations == res.rounds[-1][0] and res.iterations in schedule(640, 1e-5)
+    energies = [e for _, e in res.rounds]
+    assert res.energy == energies[-1]
+    # more iterations never leave a worse layout than 10 did (SLIM decreases its energy)
+    assert energies[-1] <= energies[0] + 1e-12
+    fixed = unwrap_chart(m.V, m.F, backend, iterations=res.iterations)
+    assert np.allclose(fixed.uv, res.uv, atol=1e-12) if backend == "blender" else fixed.energy == pytest.approx(res.energy, rel=1e-6)
+
+
+def test_a_budget_too_small_to_converge_is_its_own_reason_and_keeps_its_layout():
+    m = bent_strip(bend=2.5)
+    with pytest.raises(NotConverged) as info:
+        unwrap_chart(m.V, m.F, "blender", iterations=2, tolerance=1e-12, first_round=1)
+    assert info.value.reason == "unwrap_not_converged"
+    assert info.value.result.iterations == 2 and info.value.result.uv.shape == (len(m.V), 2)
+
+
+def test_unconverged_islands_are_dropped_visibly_by_the_stage():
+    import pandas as pd
+
+    from artuv_bench.curate.split import island_row
+    from artuv_bench.curate.unwrap import Unwrap
+    from artuv_bench.islands import split_islands
+
+    m = bent_strip(bend=2.5)
+    split = pd.DataFrame([island_row("strip", 0, "", k, isl) for k, isl in enumerate(split_islands(m))])
+    filt = pd.DataFrame({"island_id": split["island_id"], "status": "ok"})
+    stage = Unwrap()
+    hard = load_config(overrides={"unwrap": {"iterations": 2, "tolerance": 1e-15, "first_round": 1}})
+    (row,) = stage.process({"split": split, "filter": filt}, hard).rows
+    assert (row["status"], row["reason"]) == ("dropped", "unwrap_not_converged")
+    assert row["iterations"] == 2 and len(row["uv_unwrap"]) == 2 * len(m.V) and not row["converged"]
+    (row,) = stage.process({"split": split, "filter": filt}, load_config()).rows
+    assert row["status"] == "ok" and row["converged"] and row["energy"] >= 4.0 and row["iterations"] >= 20
+
+
+def test_placements():
+    uv = np.array([[3.2, 5.1], [3.6, 5.1], [3.2, 5.3]])
+    t = unit_tile(uv)
+    assert np.allclose(t, uv - [3, 5])                   # whole tiles only
+    b = unit_box(uv)
+    assert b[:, 0].min() == pytest.approx(0) and b[:, 0].max() == pytest.approx(1)
+    assert b[:, 1].max() - b[:, 1].min() == pytest.approx(0.5)  # aspect kept, centred
+    with pytest.raises(ValueError, match="alignment"):
+        placed(uv, uv, np.array([[0, 1, 2]]), "sideways", True)
+
+
+def test_alignment_decides_whether_orientation_counts():
+    m = bent_strip()
+    V, F, UV = m.V, m.F, m.UV
+    turned = UV @ rot(90).T * 3.0 + [4, -2]
+    scores = {a: ssim_score(V, F, UV, turned, resolution=64, alignment=a)["ssim"]
+              for a in ("none", "box", "translate_scale", "rotate")}
+    assert scores["rotate"] == pytest.approx(1.0, abs=1e-6)   # Horn removes the quarter turn
+    assert scores["translate_scale"] < 0.8 and scores["box"] < 0.8  # the others see it
+    # shift and scale alone: every alignment but "none" sees identical layouts
+    moved = UV * 0.5 + [7, 7]
+    assert ssim_score(V, F, UV, moved, resolution=64, alignment="translate_scale")["ssim"] == pytest.approx(1.0)
+    assert ssim_score(V, F, UV, moved, resolution=64, alignment="box")["ssim"] == pytest.approx(1.0)
+    # the Horn fit is reported whatever the alignment
+    s = ssim_score(V, F, UV, turned, resolution=64, alignment="none")
+    assert abs(abs(s["rotation_deg"]) - 90) < 1e-6
+
+
+def test_style_both_is_the_mean_of_silhouette_and_normals():
+    m = bent_strip()
+    other = bent_strip(straightened=False)
+    kw = dict(resolution=64)
+    sil = ssim_score(m.V, m.F, m.UV, other.UV, style="silhouette", **kw)["ssim"]
+    nor = ssim_score(m.V, m.F, m.UV, other.UV, style="normals", **kw)["ssim"]
+    both = ssim_score(m.V, m.F, m.UV, other.UV, style="both", **kw)["ssim"]
+    assert both == pytest.approx((sil + nor) / 2)
+    with pytest.raises(ValueError, match="style"):
+        ssim_score(m.V, m.F, m.UV, other.UV, style="wire", **kw)
+
+
+def test_config_overrides_parse_toml_values():
+    assert parse_override("unwrap.iterations=100") == ("unwrap", "iterations", 100)
+    assert parse_override("score.alignment=none") == ("score", "alignment", "none")
+    assert parse_override('score.style="both"') == ("score", "style", "both")
+    assert parse_override("filter.drop_cross_island_overlap=true") == ("filter", "drop_cross_island_overlap", True)
+    with pytest.raises(ValueError):
+        parse_override("iterations=3")
