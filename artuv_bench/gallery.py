@@ -68,16 +68,17 @@ def _parts(run: Path, stage: str) -> list[Path]:
 
 def _read(run: Path, stage: str, columns: list[str] | None = None, *, scalars: bool = False) -> pd.DataFrame:
     """A stage's rows with those of ``columns`` its parts have (``scalars``: every non-list column)."""
-    frames = []
+    tables = []
     for part in _parts(run, stage):
-        schema = pq.read_schema(part)
+        pf = pq.ParquetFile(part)
+        schema = pf.schema_arrow
         if scalars:
             cols = [f.name for f in schema if not (pa.types.is_list(f.type) or pa.types.is_large_list(f.type)
                                                    or pa.types.is_struct(f.type) or pa.types.is_map(f.type))]
         else:
             cols = [c for c in columns if c in schema.names]
-        frames.append(pq.read_table(part, columns=cols).to_pandas())
-    df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+        tables.append(pf.read(columns=cols))
+    df = pa.concat_tables(tables, promote_options="permissive").to_pandas() if tables else pd.DataFrame()
     for c in ("status", "reason", "error"):
         if c not in df:
             df[c] = "ok" if c == "status" else ""
@@ -153,15 +154,15 @@ def _geometry(run: Path, stage: str, wanted: set[str], columns: list[str]) -> di
     """``{island_id: {column: value}}`` for the wanted islands, read one part at a time."""
     out: dict[str, dict] = {}
     for part in _parts(run, stage):
-        names = pq.read_schema(part).names
-        cols = [c for c in columns if c in names]
-        if "island_id" not in names or len(cols) < len(columns):
+        pf = pq.ParquetFile(part)
+        names = pf.schema_arrow.names
+        if "island_id" not in names or not set(columns) <= set(names):
             continue
-        ids = pq.read_table(part, columns=["island_id"]).column(0).to_pylist()
+        ids = pf.read(columns=["island_id"]).column(0).to_pylist()
         at = [i for i, k in enumerate(ids) if k in wanted and k not in out]
         if not at:
             continue
-        t = pq.read_table(part, columns=["island_id", *cols]).take(pa.array(at))
+        t = pf.read(columns=["island_id", *columns]).take(pa.array(at))
         for row in t.to_pylist():
             out.setdefault(row["island_id"], row)
     return out
@@ -372,8 +373,8 @@ def build_gallery(run: str | Path, out: str | Path | None = None, *, rejected_pe
     rsn_opts = "".join(f"<option value='{e(r)}'>{e(r)} ({e('/'.join(st))}, {n_rsn[r]})</option>"
                        for r, st in reasons.items())
     lo, hi = facts["ssim_range"]
-    kept_note = (f"all {len(kept)} kept islands are shown" if len(shown_kept) == len(kept) else
-                 f"showing {len(shown_kept)} of {len(kept)} kept islands: a deterministic sample "
+    kept_note = (f"All {len(kept)} kept islands are shown" if len(shown_kept) == len(kept) else
+                 f"Showing {len(shown_kept)} of {len(kept)} kept islands: a deterministic sample "
                  f"(seed {seed}; --max-kept to change)")
     rows = [f"<tr><td>select</td><td>kept</td><td class=n>{len(kept)}</td><td class=n>{len(shown_kept)}</td></tr>"]
     rows += [f"<tr><td>{e(s)}</td><td>{e(r)}</td><td class=n>{n}</td><td class=n>{k}</td></tr>"
