@@ -106,8 +106,9 @@ def test_alignment_decides_whether_orientation_counts():
     V, F, UV = m.V, m.F, m.UV
     turned = UV @ rot(90).T * 3.0 + [4, -2]
     scores = {a: ssim_score(V, F, UV, turned, resolution=64, alignment=a)["ssim"]
-              for a in ("none", "box", "translate_scale", "rotate")}
+              for a in ("none", "box", "translate_scale", "axis", "rotate")}
     assert scores["rotate"] == pytest.approx(1.0, abs=1e-6)   # Horn removes the quarter turn
+    assert scores["axis"] == pytest.approx(1.0, abs=1e-6)     # so does a box-aligned quarter turn
     assert scores["translate_scale"] < 0.8 and scores["box"] < 0.8  # the others see it
     # shift and scale alone: every alignment but "none" sees identical layouts
     moved = UV * 0.5 + [7, 7]
@@ -116,6 +117,22 @@ def test_alignment_decides_whether_orientation_counts():
     # the Horn fit is reported whatever the alignment
     s = ssim_score(V, F, UV, turned, resolution=64, alignment="none")
     assert abs(abs(s["rotation_deg"]) - 90) < 1e-6
+
+
+def test_axis_alignment_grants_box_turns_but_not_other_angles():
+    from artuv_bench.curate.score import box_angle
+
+    P, F = grid(6, 2)
+    P = P * [4.0, 1.0]                      # a long rectangle, axis-aligned
+    assert abs(np.sin(2 * box_angle(P))) < 1e-9
+    assert abs(np.sin(2 * (box_angle(P @ rot(30).T) + np.radians(30)))) < 1e-9
+    V = np.c_[P, np.zeros(len(P))]
+    tilted = P @ rot(30).T                 # the artist tilted the strip by 30 degrees
+    s_axis = ssim_score(V, F, tilted, P, resolution=64, alignment="axis")["ssim"]
+    s_rot = ssim_score(V, F, tilted, P, resolution=64, alignment="rotate")["ssim"]
+    assert s_rot == pytest.approx(1.0, abs=1e-6) and s_axis < 0.8
+    # an unwrap in any orientation matches an axis-aligned artist strip
+    assert ssim_score(V, F, P, P @ rot(17).T, resolution=64, alignment="axis")["ssim"] == pytest.approx(1.0, abs=1e-6)
 
 
 def test_style_both_is_the_mean_of_silhouette_and_normals():
