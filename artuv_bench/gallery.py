@@ -4,9 +4,10 @@
 islands (all of them up to ``max_kept``, a deterministic sample beyond that) and a deterministic
 sample of ``rejected_per_reason`` rejected islands (or objects) for every reason of every stage.
 Each card shows the artist UV layout beside the unwrap (Minimum Stretch) layout when one exists,
-aligned onto the artist UV as the score stage aligns them (centred, RMS radius 1, mirrored when the
-artist mirrored the island, rotated by Horn's method) and drawn in one shared frame, faces coloured by
-their 3D normal; with the island id, object, source, SSIM and the reason it was rejected.
+placed as the score stage placed them for SSIM (:func:`..curate.score.placed`, with the run's
+``[score] alignment`` and ``allow_reflection``) and drawn in one shared frame, faces coloured by their
+3D normal; with the island id, object, source, SSIM, the unwrap's and score's other columns and the
+reason it was rejected.
 
 An island's fate is the first stage whose row for it is not ``ok`` (split, filter, unwrap, score,
 select); objects rejected at ingest have no islands and get a card without pictures.  The page
@@ -30,7 +31,6 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .align import align
 from .geometry import face_normals
 from .render import frame, render_uv
 from .report import _save
@@ -41,9 +41,9 @@ THUMB = 112
 ISLAND_STAGES = ("split", "filter", "unwrap", "score", "select")
 STAGE_ORDER = ("ingest", *ISLAND_STAGES)
 KEPT = "kept"
-#: score columns shown by name; any other scalar column of the score table is shown after them
+#: score columns shown first; any other scalar column of the score (or unwrap) table is shown after them
 SCORE_SHOWN = ("ssim", "l1_aligned", "rotation_deg", "reflected")
-NOT_SHOWN = {"island_id", "object_id", "status", "reason", "error"}
+NOT_SHOWN = {"island_id", "object_id", "status", "reason", "error", "backend"}
 BACKENDS = {"blender": "Minimum Stretch (Blender)", "slim": "SLIM (libigl)"}
 
 
@@ -58,6 +58,7 @@ class Card:
     n_vertices: int = -1
     n_faces: int = -1
     score: dict = field(default_factory=dict)
+    unwrap: dict = field(default_factory=dict)
     island: bool = True       # False: an object rejected at ingest (no islands, no pictures)
     pictures: list = field(default_factory=list)  # [(label, relative path or None, note)]
 
@@ -114,7 +115,7 @@ def collect(run: Path) -> tuple[list[Card], dict]:
     source = {r["object_id"]: _text(r.get("source")) for r in ingest.to_dict("records")}
     tables = {"split": _records(_read(run, "split", base + ["island", "n_vertices", "n_faces"])),
               "filter": _records(_read(run, "filter", base)),
-              "unwrap": _records(_read(run, "unwrap", base + ["backend"])),
+              "unwrap": _records(_read(run, "unwrap", scalars=True)),
               "score": _records(_read(run, "score", scalars=True)),
               "select": _records(_read(run, "select", base + ["ssim"]))}
     cards = []
@@ -132,8 +133,8 @@ def collect(run: Path) -> tuple[list[Card], dict]:
             if row is None:
                 card.stage, card.reason, card.detail = stage, "not_processed", f"no {stage} row (run incomplete?)"
                 break
-            if stage == "score":
-                card.score = {k: v for k, v in row.items() if k not in NOT_SHOWN}
+            if stage in ("score", "unwrap"):
+                setattr(card, stage, {k: v for k, v in row.items() if k not in NOT_SHOWN})
             if row["status"] != "ok":
                 card.stage, card.reason, card.detail = stage, _text(row["reason"]) or row["status"], _text(row["error"])
                 break
@@ -146,6 +147,7 @@ def collect(run: Path) -> tuple[list[Card], dict]:
     cfg = (read_json(run / "run.json") or {}).get("config", {})
     facts = {"backend": backends[0] if len(backends) == 1 else "/".join(backends) or "",
              "allow_reflection": bool(cfg.get("score", {}).get("allow_reflection", True)),
+             "alignment": str(cfg.get("score", {}).get("alignment", "rotate")),
              "ssim_range": (cfg.get("select", {}).get("ssim_min"), cfg.get("select", {}).get("ssim_max"))}
     return cards, facts
 
@@ -169,19 +171,30 @@ def _geometry(run: Path, stage: str, wanted: set[str], columns: list[str]) -> di
 
 
 def thumbnails(V: np.ndarray, F: np.ndarray, uv: np.ndarray, uv_unwrap: np.ndarray | None, *,
-               size: int = THUMB, allow_reflection: bool = True) -> list[np.ndarray]:
-    """``[artist]`` or ``[artist, unwrap aligned onto it]``, ``(size, size, 3)`` in one shared frame."""
-    layouts = [uv]
+               size: int = THUMB, allow_reflection: bool = True, alignment: str = "rotate") -> list[np.ndarray]:
+    """``[artist]`` or ``[artist, unwrap]`` placed as the score stage places them (:func:`placed`),
+    ``(size, size, 3)`` each, in one shared frame (the unit square where the alignment uses it)."""
+    from .curate.score import placed
+
+    layouts, unit = [uv], False
     if uv_unwrap is not None and len(uv_unwrap) == len(uv) and np.isfinite(uv_unwrap).all():
-        al = align(uv_unwrap, uv, F, allow_reflection=allow_reflection)
-        layouts = [al.target, al.source]
-    origin, scale = frame(*layouts, resolution=size, margin_px=3)
+        target, source, unit, _ = placed(uv_unwrap, uv, F, alignment, allow_reflection)
+        layouts = [target, source]
+    if unit:
+        margin = 3
+        scale = float(size - 2 * margin)
+        origin = np.full(2, -margin / scale)
+    else:
+        origin, scale = frame(*layouts, resolution=size, margin_px=3)
     colours = face_normals(V, F) * 0.5 + 0.5
     imgs = []
     for L in layouts:
         img = render_uv(L, F, size, style="normals", origin=origin, scale=scale, colours=colours)
         covered = img.sum(axis=2) > 0
         bg = np.full_like(img, 0.97)
+        if unit:  # the unit square's outline, under the layout
+            a, b = margin - 1, size - margin
+            bg[[a, b], a:b + 1] = bg[a:b + 1, [a, b]] = 0.75
         bg[covered] = img[covered]
         imgs.append(bg)
     return imgs
@@ -195,7 +208,7 @@ def _render(run: Path, out: Path, cards: list[Card], facts: dict, size: int) -> 
     """Write the PNGs of the shown island cards; returns the thumbnail file names written."""
     wanted = {c.key for c in cards if c.island}
     geo = _geometry(run, "split", wanted, ["vertices", "faces", "uv"])
-    unw = _geometry(run, "unwrap", {c.key for c in cards if c.stage in ("score", "select")}, ["uv_unwrap"])
+    unw = _geometry(run, "unwrap", {c.key for c in cards if c.stage in ("unwrap", "score", "select")}, ["uv_unwrap"])
     label = BACKENDS.get(facts["backend"], facts["backend"] or "unwrap")
     names = set()
     for c in cards:
@@ -214,7 +227,8 @@ def _render(run: Path, out: Path, cards: list[Card], facts: dict, size: int) -> 
             c.pictures = [("artist UV", None, "non-finite or invalid geometry")]
             continue
         try:
-            imgs = thumbnails(V, F, uv, um, size=size, allow_reflection=facts["allow_reflection"])
+            imgs = thumbnails(V, F, uv, um, size=size, allow_reflection=facts["allow_reflection"],
+                              alignment=facts["alignment"])
         except Exception as exc:  # one bad island must not stop the page
             c.pictures = [("artist UV", None, f"not drawn: {type(exc).__name__}")]
             continue
@@ -225,7 +239,7 @@ def _render(run: Path, out: Path, cards: list[Card], facts: dict, size: int) -> 
             names.add(name)
             c.pictures.append((lab, f"thumbs/{name}", ""))
         if len(imgs) == 1:
-            c.pictures.append((label, None, "no unwrap" if c.stage in ("split", "filter", "unwrap") else
+            c.pictures.append((label, None, "no unwrap" if c.stage in ("split", "filter") or um is None else
                                "unwrap not usable"))
     return names
 
@@ -234,7 +248,8 @@ def _fmt(v) -> str:
     if isinstance(v, (bool, np.bool_)):
         return "yes" if v else "no"
     if isinstance(v, (float, np.floating)):
-        return "nan" if np.isnan(v) else f"{float(v):.3f}"
+        v = float(v)
+        return f"{v:.3f}" if v == 0 or 1e-2 <= abs(v) < 1e4 else f"{v:.3g}"
     return html.escape(_text(v))
 
 
@@ -323,6 +338,9 @@ def _card_html(c: Card, size: int) -> str:
     if shown:
         lines.append("<div class=m>" + " &middot; ".join(
             f"{'SSIM' if k == 'ssim' else e(k)} {_fmt(c.score[k])}" for k in shown) + "</div>")
+    if c.unwrap:
+        lines.append("<div class=m>unwrap: " + " &middot; ".join(
+            f"{e(k)} {_fmt(c.unwrap[k])}" for k in sorted(c.unwrap)) + "</div>")
     why = "kept" if c.reason == KEPT else f"{e(c.stage)}: {e(c.reason)}"
     detail = f" &mdash; {e(c.detail[:160])}" if c.detail else ""
     lines.append(f"<div class=why>{why}{detail}</div>")
@@ -387,9 +405,9 @@ def build_gallery(run: str | Path, out: str | Path | None = None, *, rejected_pe
         f"<p>Made by <code>artuv-bench gallery</code> from a curation run. {e(kept_note)}; of the rejected, at "
         f"most {rejected_per_reason} per reason (a deterministic sample, seed {seed}; "
         "<code>--rejected-per-reason</code> to change). Each card: the artist UV layout and, when the island "
-        f"was unwrapped, the {e(label)} layout aligned onto it as the score stage aligns them (centred, RMS "
-        "radius 1, mirrored when the artist mirrored the island, rotated), both in one frame, faces coloured "
-        "by their 3D normal."
+        f"was unwrapped, the {e(label)} layout, placed as the score stage placed them for SSIM (alignment "
+        f"<code>{e(facts['alignment'])}</code>, reflection {'allowed' if facts['allow_reflection'] else 'off'}), "
+        "both in one frame, faces coloured by their 3D normal."
         + (f" Kept: {lo} &le; SSIM &le; {hi}." if lo is not None and hi is not None else "") + "</p>",
         "<table><tr><th>stage</th><th>reason</th><th>in the run</th><th>shown</th></tr>" + "".join(rows) + "</table>",
         "<div class=bar><label>source <select id=f-source><option value=''>all</option>" + src_opts

@@ -1,5 +1,6 @@
 """The dataset gallery over a tiny curation of the embedded corpus: content, caps, determinism, browser."""
 import html
+import json
 import re
 import shutil
 import subprocess
@@ -89,20 +90,22 @@ def test_caps_sample_deterministically_say_so_and_drop_stale_thumbnails(run, tmp
     assert files(again) == files(out)
 
 
-def test_unwrap_and_ingest_failures_and_new_score_columns(run, tmp_path):
-    """Rows rewritten by hand: an unwrap failure, an object failing ingest, score columns added and removed."""
+def test_unwrap_and_ingest_failures_new_score_columns_and_another_alignment(run, tmp_path):
+    """Rows rewritten by hand: unwrap failures, an object failing ingest, score columns added and removed,
+    and the run's score alignment set to ``box`` (the unit-square frame)."""
     work = tmp_path / "run"
     shutil.copytree(run, work, ignore=shutil.ignore_patterns("gallery", "embedded-source"))
     unwrap_part = next((work / "unwrap").glob("part-*.parquet"))
     u = pd.read_parquet(unwrap_part)
-    failed = sorted(u.island_id)[0]
+    failed, slow = sorted(u.island_id)[:2]
     at = u.island_id == failed
     u.loc[at, ["status", "reason", "error"]] = ["error", "blender_failed", "Blender crashed"]
+    u.loc[u.island_id == slow, ["status", "reason"]] = ["dropped", "unwrap_not_converged"]  # layout kept
     u["uv_unwrap"] = [[] if a else v for a, v in zip(at, u["uv_unwrap"])]
     u.to_parquet(unwrap_part)
     score_part = next((work / "score").glob("part-*.parquet"))
     s = pd.read_parquet(score_part).drop(columns=["rotation_deg"])
-    s["iterations"] = 7
+    s["align_iterations"] = 7
     s["history"] = [[0.1, 0.2]] * len(s)
     s.to_parquet(score_part)
     ingest_part = next((work / "ingest").glob("part-*.parquet"))
@@ -110,15 +113,19 @@ def test_unwrap_and_ingest_failures_and_new_score_columns(run, tmp_path):
     bad = {"object_id": "bad/truncated.glb", "source": "folder", "status": "error", "reason": "load_error",
            "error": "truncated file"}
     pd.concat([i, pd.DataFrame([bad])], ignore_index=True).to_parquet(ingest_part)
+    meta = json.loads((work / "run.json").read_text())
+    meta["config"]["score"]["alignment"] = "box"
+    (work / "run.json").write_text(json.dumps(meta))
     assert main(["gallery", str(work)]) == 0
     index = work / "gallery" / "index.html"
     got = {c["id"]: c for c in cards(index)}
     assert got[failed]["stage"] == "unwrap" and got[failed]["reason"] == "blender_failed"
     assert len(got[failed]["imgs"]) == 1
+    assert got[slow]["reason"] == "unwrap_not_converged" and len(got[slow]["imgs"]) == 2
     assert got["bad/truncated.glb"]["stage"] == "ingest" and got["bad/truncated.glb"]["imgs"] == []
     text = index.read_text()
-    assert "unwrap: blender_failed" in text and "ingest: load_error" in text and "iterations 7" in text
-    assert "history" not in text and "rotation_deg" not in text
+    assert "unwrap: blender_failed" in text and "ingest: load_error" in text and "align_iterations 7" in text
+    assert "history" not in text and "rotation_deg" not in text and "alignment <code>box</code>" in text
 
 
 def test_a_folder_that_is_not_a_run_is_a_clear_error(tmp_path, capsys):
