@@ -1,8 +1,23 @@
 """Where objects come from: a folder, an Objaverse tree, an Objaverse-XL table, a 3D-FUTURE tree.
 
-Each source lists :class:`SourceRecord` rows (no file is parsed here); ingest
+Each source lists :class:`SourceRecord` rows (no mesh is parsed here); ingest
 then verifies and loads them.  Object ids are stable: they come from the source
 (uid, sha256, model id) or from the path relative to the folder.
+
+The folder source lists **every file** below the folder (symlinks followed, sorted by path),
+so that nothing in it is silently left out:
+
+- a file with a suffix in :data:`artuv_bench.loaders.FORMATS` is a model, with that format;
+- any other file gets its lower-case suffix as format (``"bin"``, ``"png"``, ``"txt"``; ``""``
+  for a name without one), which no loader reads: ingest records it as dropped, with reason
+  ``companion_file`` when a model of the folder references it, else ``unsupported_format``;
+- a *companion* is a non-model file that a model names by a relative path resolving to it: a glTF's
+  buffer and image ``uri``, an OBJ's ``mtllib`` and that MTL's texture maps, a COLLADA
+  ``<init_from>``, a USDA ``@asset@`` path.  Its ``extra`` holds ``{"companion_of": [model ids]}``.
+  References are found by a bounded text scan (the first :data:`SCAN_BYTES` of a model), never
+  followed outside the folder, and only in folders that hold non-model files; a reference that the
+  scan misses leaves the file ``unsupported_format`` (still a row).  Binary formats (GLB, FBX,
+  ``.blend``, USDC/USDZ, Alembic) are not scanned: their external files show as ``unsupported_format``.
 """
 from __future__ import annotations
 
@@ -10,8 +25,10 @@ import csv
 import gzip
 import json
 import os
+import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from urllib.parse import unquote
 
 from .loaders import FORMATS, format_of
 
@@ -64,18 +81,102 @@ def _manifest(path: Path | None) -> dict[Path, dict]:
     return {(path.parent / r["file"]).resolve(): r for r in rows if r.get("file")}
 
 
+#: how much of a model (or MTL) file the companion scan reads
+SCAN_BYTES = 8 << 20
+_GLTF_URI = re.compile(rb'"uri"\s*:\s*"([^"\\]*(?:\\.[^"\\]*)*)"')
+_OBJ_MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]+)", re.M)
+_MTL_MAP = re.compile(rb"^[ \t]*(?:map_\w+|bump|disp|decal|refl|norm)[ \t]+([^\r\n]+)", re.M | re.I)
+_DAE_INIT = re.compile(rb"<init_from>\s*([^<]+?)\s*</init_from>")
+_USDA_ASSET = re.compile(rb"@([^@\r\n]+)@")
+
+
+def _head(path: Path) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(SCAN_BYTES)
+    except OSError:
+        return b""
+
+
+def _names(raw: bytes) -> list[str]:
+    """Candidate relative paths in one reference (as written, percent-decoded, its last word)."""
+    text = raw.decode("utf-8", "replace").strip().strip('"').replace("\\", "/")
+    if not text or text.lower().startswith("data:") or re.match(r"^[A-Za-z][A-Za-z0-9+.\-]+:", text):
+        return []  # data URIs and anything with a scheme name no file here
+    words = text.split()
+    return list(dict.fromkeys([text, unquote(text), *(words[-1:] if len(words) > 1 else [])]))
+
+
+def _unescape(m: bytes) -> bytes:
+    """A JSON string's escapes (``\\/``, ``\\u00e9``) resolved; as written if they do not parse."""
+    if b"\\" not in m:
+        return m
+    try:
+        return json.loads(b'"' + m + b'"').encode()
+    except ValueError:
+        return m
+
+
+def _references(model: Path, fmt: str) -> list[tuple[Path, list[bytes]]]:
+    """``(folder the names are relative to, raw names)`` a model file refers to (see module doc)."""
+    data = _head(model)
+    if fmt == "gltf":
+        raw = [_unescape(m) for m in _GLTF_URI.findall(data)]
+    elif fmt == "obj":
+        raw = _OBJ_MTLLIB.findall(data)
+    elif fmt == "dae":
+        raw = _DAE_INIT.findall(data)
+    elif fmt == "usda":
+        raw = _USDA_ASSET.findall(data)
+    else:
+        raw = []
+    return [(model.parent, raw)]
+
+
+def _companions(found: list[Path]) -> dict[Path, set[Path]]:
+    """Non-model files of ``found`` that a model refers to -> the models (MTL textures count for the OBJ)."""
+    listed = {os.path.normpath(p): p for p in found}
+    others = {p for p in found if p.suffix.lower() not in FORMATS}
+    out: dict[Path, set[Path]] = {}
+    if not others:
+        return out
+    folders = {q for p in others for q in (p.parent, *p.parents)}
+    for model in found:
+        fmt = format_of(model)
+        if fmt not in ("gltf", "obj", "dae", "usda") or model.parent not in folders:
+            continue
+        todo, seen = _references(model, fmt), set()
+        while todo:
+            base, raws = todo.pop()
+            for raw in raws:
+                for name in _names(raw):
+                    hit = listed.get(os.path.normpath(base / name))
+                    if hit is None or hit in seen or hit not in others:
+                        continue
+                    seen.add(hit)
+                    out.setdefault(hit, set()).add(model)
+                    if hit.suffix.lower() == ".mtl":  # an OBJ's material library: its texture maps too
+                        todo.append((hit.parent, _MTL_MAP.findall(_head(hit))))
+                    break
+    return out
+
+
 def from_folder(root: Path, manifest: Path | None = None) -> list[SourceRecord]:
+    """Every file below ``root``, one record each (see the module docstring for companions)."""
     known = _manifest(manifest)
     out = []
-    found = [Path(d) / f for d, _dirs, files in os.walk(root, followlinks=True) for f in files]
-    for p in sorted(found):
-        if p.suffix.lower() not in FORMATS:
-            continue
+    found = sorted(Path(d) / f for d, _dirs, files in os.walk(root, followlinks=True) for f in files)
+    companions = _companions(found)
+    for p in found:
         meta = known.get(p.resolve(), {})
+        fmt = format_of(p) or p.suffix.lower().lstrip(".")
+        extra = "{}"
+        if p in companions:
+            extra = json.dumps({"companion_of": sorted(m.relative_to(root).as_posix() for m in companions[p])})
         out.append(SourceRecord(
             object_id=p.relative_to(root).as_posix(), source="folder", path=str(p),
-            format=format_of(p), license=meta.get("license", ""),
-            sha256_expected=meta.get("sha256", "")))
+            format=fmt, license=meta.get("license", ""),
+            sha256_expected=meta.get("sha256", ""), extra=extra))
     return out
 
 

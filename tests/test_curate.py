@@ -69,7 +69,7 @@ def tables(out: Path) -> dict[str, bytes]:
     return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.glob("*/part-*.parquet"))}
 
 
-def test_bad_inputs_get_rows_with_reasons_and_the_run_goes_on(reference):
+def test_bad_inputs_get_rows_with_reasons_and_the_run_goes_on(reference, corpus):
     out, summary = reference
     ingest = pd.read_parquet(out / "ingest").set_index("object_id")
     for oid, reason in BAD.items():
@@ -77,11 +77,16 @@ def test_bad_inputs_get_rows_with_reasons_and_the_run_goes_on(reference):
         assert ingest.loc[oid, "status"] in ("error", "dropped")
     assert ingest.loc["bad/no_uv.off", "status"] == "dropped"
     assert ingest.loc["bad/truncated.glb", "error"]
-    good = ingest[~ingest.index.str.startswith("bad/")]
+    # every file has a row: the glTF buffers, the OBJ's .mtl and texture are dropped as companions
+    companions = ingest[ingest.reason == "companion_file"]
+    assert set(companions["format"]) == {"bin", "mtl", "png"} and (companions.status == "dropped").all()
+    assert len(ingest) == sum(1 for p in corpus.rglob("*") if p.is_file())
+    good = ingest[~ingest.index.str.startswith("bad/") & (ingest.reason != "companion_file")]
     assert (good["status"] == "ok").all() and len(good) == 6
     assert set(good["format"]) == {"glb", "ply", "obj", "gltf"}
-    assert summary["ingest"]["status"] == {"ok": 6, "error": 6, "dropped": 1}
-    assert sum(summary["ingest"]["reasons"].values()) == len(BAD)
+    assert (ingest.import_seconds == 0).all()  # no format read through Blender here
+    assert summary["ingest"]["status"] == {"ok": 6, "error": 6, "dropped": 1 + len(companions)}
+    assert sum(summary["ingest"]["reasons"].values()) == len(BAD) + len(companions)
     # every good object reached the dataset tables; islands are accounted for at every stage
     split = pd.read_parquet(out / "split")
     assert split.groupby("object_id").size().to_dict() == {

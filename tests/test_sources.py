@@ -1,6 +1,7 @@
 import csv
 import gzip
 import json
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -21,10 +22,20 @@ def meshes(tmp_path):
     return root
 
 
-def test_folder_source_lists_meshes_with_relative_ids(meshes):
+def test_folder_source_lists_every_file_with_relative_ids(meshes):
     recs = discover(meshes)
-    assert [r.object_id for r in recs] == ["a/cyl.glb", "b/cyl.gltf", "strip.obj"]
-    assert [r.format for r in recs] == ["glb", "gltf", "obj"]
+    files = sorted(p.relative_to(meshes).as_posix() for p in meshes.rglob("*") if p.is_file())
+    assert [r.object_id for r in recs] == files  # nothing left out, sorted by path
+    models = [r for r in recs if r.format in ("glb", "gltf", "obj")]
+    assert [(r.object_id, r.format) for r in models] == [("a/cyl.glb", "glb"), ("b/cyl.gltf", "gltf"),
+                                                         ("strip.obj", "obj")]
+    by_id = {r.object_id: r for r in recs}
+    assert by_id["notes.txt"].format == "txt" and by_id["notes.txt"].extra == "{}"
+    # the glTF's buffers, the OBJ's material library and its texture name their model
+    owners = {r.object_id: json.loads(r.extra).get("companion_of") for r in recs if r not in models}
+    assert owners.pop("notes.txt") is None
+    assert owners == {k: ["b/cyl.gltf"] if k.startswith("b/") else ["strip.obj"] for k in owners}
+    assert {Path(k).suffix for k in owners} == {".bin", ".mtl", ".png"}
     assert detect_kind(meshes) == "folder"
 
 

@@ -1,11 +1,19 @@
-"""Stage 1: one row per object: verified hash, format, counts, UVs, status."""
+"""Stage 1: one row per object: verified hash, format, counts, UVs, status.
+
+Every record gets a row, also the files no loader reads (a folder source lists every file):
+``companion_file`` for a file a model of the folder refers to (a glTF's ``.bin``, an OBJ's
+``.mtl``, a texture), ``unsupported_format`` for the rest; both are dropped, with their hash.
+``import_seconds`` is the time inside Blender's importer for the formats read through it
+(:mod:`artuv_bench.blender_import`), 0 for the others.
+"""
 from __future__ import annotations
 
 import hashlib
+import json
 
 import pyarrow as pa
 
-from ..loaders import load_object
+from ..loaders import FORMATS, load_object
 from ..mesh import MeshError
 from .base import STATUS_FIELDS, Stage, StageResult, status
 
@@ -15,7 +23,20 @@ SOURCE_SCHEMA = pa.schema([
 ])
 
 #: reasons that mean "the input is broken" (error) rather than "not usable here" (dropped)
-DROP_REASONS = {"no_uv", "too_many_faces", "file_too_large", "unsupported_format"}
+DROP_REASONS = {"no_uv", "too_many_faces", "file_too_large", "unsupported_format", "companion_file"}
+
+
+def _unreadable(rec: dict) -> MeshError:
+    """Why a record whose format no loader reads is dropped: it is a model's companion, or unsupported."""
+    try:
+        owners = json.loads(rec.get("extra") or "{}").get("companion_of", [])
+    except (ValueError, AttributeError):
+        owners = []
+    if owners:
+        more = f" (and {len(owners) - 1} more)" if len(owners) > 1 else ""
+        return MeshError("companion_file", f"a file that {owners[0]}{more} refers to; it is read with that model")
+    what = f"'.{rec['format']}' files" if rec["format"] else "files without a suffix"
+    return MeshError("unsupported_format", f"no loader reads {what}")
 
 
 def sha256_file(path: str, chunk: int = 1 << 20) -> str:
@@ -28,7 +49,7 @@ def sha256_file(path: str, chunk: int = 1 << 20) -> str:
 
 class Ingest(Stage):
     name = "ingest"
-    version = "1"
+    version = "2"
     inputs = ("sources",)
     key = "object_id"
     schema = pa.schema([
@@ -38,16 +59,19 @@ class Ingest(Stage):
         ("n_primitives", pa.int32()), ("n_uv_primitives", pa.int32()),
         ("n_vertices", pa.int64()), ("n_faces", pa.int64()), ("has_uv", pa.bool_()),
         ("removed_degenerate_faces", pa.int64()), ("removed_duplicate_faces", pa.int64()),
+        ("import_seconds", pa.float64()),
         *STATUS_FIELDS,
     ])
 
     def process(self, inputs, cfg):
         c = cfg["ingest"]
         rows = []
+        loadable = set(FORMATS.values())
         for rec in inputs["sources"].to_dict("records"):
             row = {k: rec[k] for k in ("object_id", "source", "path", "format", "license", "sha256_expected")}
             row.update(sha256="", sha256_verified=False, n_primitives=0, n_uv_primitives=0, n_vertices=0,
-                       n_faces=0, has_uv=False, removed_degenerate_faces=0, removed_duplicate_faces=0)
+                       n_faces=0, has_uv=False, removed_degenerate_faces=0, removed_duplicate_faces=0,
+                       import_seconds=0.0)
             rows.append(row)
             try:
                 if not rec["path"]:
@@ -60,6 +84,8 @@ class Ingest(Stage):
                     if row["sha256"] != rec["sha256_expected"].lower():
                         raise MeshError("sha256_mismatch", f"expected {rec['sha256_expected']}, file has {row['sha256']}")
                     row["sha256_verified"] = True
+                if rec["format"] not in loadable:
+                    raise _unreadable(rec)
                 prims = load_object(rec["path"], rec["format"], max_faces=c["max_faces"],
                                     max_file_bytes=c["max_file_bytes"], weld_tolerance=c["weld_tolerance"])
             except MeshError as exc:
@@ -71,6 +97,7 @@ class Ingest(Stage):
                 n_vertices=sum(len(p.V) for p in prims), n_faces=sum(len(p.F) for p in prims),
                 has_uv=bool(uv_prims),
                 removed_degenerate_faces=sum(p.info.get("removed_degenerate_faces", 0) for p in prims),
-                removed_duplicate_faces=sum(p.info.get("removed_duplicate_faces", 0) for p in prims))
+                removed_duplicate_faces=sum(p.info.get("removed_duplicate_faces", 0) for p in prims),
+                import_seconds=float(max((p.info.get("import_seconds", 0.0) for p in prims), default=0.0)))
             row.update(status("" if uv_prims else "no_uv", "" if uv_prims else "no primitive has texture coordinates"))
         return StageResult(rows)
