@@ -10,6 +10,7 @@ import base64
 import binascii
 import io
 import json
+import logging
 import os
 import re
 import struct
@@ -20,7 +21,7 @@ import numpy as np
 
 from .mesh import Mesh, MeshError
 
-FORMATS = {".glb": "glb", ".gltf": "gltf", ".obj": "obj", ".ply": "ply", ".off": "off"}
+FORMATS = {".glb": "glb", ".gltf": "gltf", ".obj": "obj", ".ply": "ply", ".off": "off", ".dae": "dae"}
 
 
 def format_of(path: str | Path) -> str:
@@ -142,8 +143,9 @@ def _uri(uri, folder: Path, what: str, required: bool) -> int:
     return 0
 
 
-def _read_glb(path: Path, size: int) -> tuple[bytes, int | None]:
-    """``(JSON chunk, BIN chunk length or None)`` of a GLB whose header and chunk lengths agree with the file."""
+def _read_glb(path: Path, size: int) -> tuple[bytes, int | None, int]:
+    """``(JSON chunk, BIN chunk length or None, BIN chunk offset)`` of a GLB whose header and chunk lengths agree
+    with the file."""
     if size < 12:
         raise MeshError("load_error", f"truncated GLB: {size} bytes, shorter than its 12-byte header")
     with open(path, "rb") as fh:
@@ -155,7 +157,7 @@ def _read_glb(path: Path, size: int) -> tuple[bytes, int | None]:
         if length != size:
             raise MeshError("load_error", f"{'truncated' if length > size else 'trailing bytes after the'} GLB: "
                                           f"its header declares {length} bytes, the file has {size}")
-        pos, n_chunks, js, bin_len = 12, 0, None, None
+        pos, n_chunks, js, bin_len, bin_at = 12, 0, None, None, 0
         while pos < size:
             if size - pos < 8:
                 raise MeshError("load_error", f"truncated GLB: {size - pos} stray bytes at offset {pos}")
@@ -171,12 +173,12 @@ def _read_glb(path: Path, size: int) -> tuple[bytes, int | None]:
                 if ctype == GLB_BIN:
                     if bin_len is not None:
                         raise MeshError("load_error", "a GLB with two BIN chunks")
-                    bin_len = clen
+                    bin_len, bin_at = clen, pos + 8
                 fh.seek(clen, os.SEEK_CUR)  # unknown chunk types are skipped, as the spec says
             n_chunks, pos = n_chunks + 1, pos + 8 + clen
     if js is None:
         raise MeshError("load_error", "a GLB without its JSON chunk")
-    return js, bin_len
+    return js, bin_len, bin_at
 
 
 def _gltf_faces(doc: dict, accessors: list) -> tuple[int, int]:
@@ -221,8 +223,8 @@ def _gltf_faces(doc: dict, accessors: list) -> tuple[int, int]:
 
 
 def _check_gltf(js: bytes, folder: Path, bin_len: int | None, size: int, *, glb: bool, max_faces: int,
-                max_file_bytes: int) -> None:
-    """Validate a glTF document's URIs, declared sizes and face count against what exists."""
+                max_file_bytes: int) -> dict:
+    """Validate a glTF document's URIs, declared sizes and face count against what exists; returns it."""
     tokens = js.count(b"{") + js.count(b"[") + js.count(b",")
     if tokens > MAX_JSON_TOKENS:
         raise MeshError("memory_bomb", f"its JSON has {tokens} objects, lists and items > {MAX_JSON_TOKENS}")
@@ -232,9 +234,10 @@ def _check_gltf(js: bytes, folder: Path, bin_len: int | None, size: int, *, glb:
         raise MeshError("load_error", f"the glTF JSON does not parse: {type(exc).__name__}: {exc}"[:300]) from None
     if not isinstance(doc, dict):
         raise MeshError("load_error", "the glTF JSON is not an object")
+    _check_extensions(doc)
     buffers, views, accessors = _items(doc, "buffers"), _items(doc, "bufferViews"), _items(doc, "accessors")
     total = size
-    buffer_len = []
+    buffer_len, fallback = [], set()
     for i, b in enumerate(buffers):
         declared = _int(b.get("byteLength"), f"buffers[{i}].byteLength", 1)
         if "uri" in b:
@@ -245,6 +248,9 @@ def _check_gltf(js: bytes, folder: Path, bin_len: int | None, size: int, *, glb:
             if bin_len is None:
                 raise MeshError("buffer_size_mismatch", "buffers[0] lives in the GLB's BIN chunk, which is missing")
             have, where = bin_len, "the BIN chunk"
+        elif _is_fallback(b):  # EXT_meshopt_compression: no data, every view of it is compressed elsewhere
+            have, where = declared, "(a meshopt fallback buffer)"
+            fallback.add(i)
         else:
             raise MeshError("load_error", f"buffers[{i}] has no uri (only a GLB's buffer 0 may omit it)")
         if declared > have:
@@ -265,8 +271,10 @@ def _check_gltf(js: bytes, folder: Path, bin_len: int | None, size: int, *, glb:
             raise MeshError("buffer_size_mismatch", f"bufferViews[{i}] spans bytes {start}..{start + length} of "
                                                     f"buffers[{b}], which declares {buffer_len[b]}")
         view_bytes += length
-    if view_bytes > _COPY_FACTOR * sum(buffer_len) + _SLACK:
-        raise MeshError("memory_bomb", f"buffer views total {view_bytes} bytes over {sum(buffer_len)} bytes of buffers")
+    decoded = _check_meshopt(doc, buffer_len, fallback, max_faces, max_file_bytes)
+    have = sum(n for i, n in enumerate(buffer_len) if i not in fallback) + decoded
+    if view_bytes > _COPY_FACTOR * have + _SLACK:
+        raise MeshError("memory_bomb", f"buffer views total {view_bytes} bytes over {have} bytes of buffers")
     accessor_bytes = 0
     for i, a in enumerate(accessors):
         what = f"accessors[{i}]"
@@ -291,6 +299,7 @@ def _check_gltf(js: bytes, folder: Path, bin_len: int | None, size: int, *, glb:
     faces, placed = _gltf_faces(doc, accessors)
     if max(faces, placed) > max_faces:
         raise MeshError("too_many_faces", f"{max(faces, placed)} faces declared > {max_faces}")
+    return doc
 
 
 _OBJ_FACE = re.compile(rb"\nf[ \t]([^\n]*)")  # face lines, as trimesh finds them: at the start of a line
@@ -392,22 +401,485 @@ def _check_off(path: Path, max_faces: int) -> None:
         raise MeshError("too_many_faces", f"its header declares {int(words[2])} faces > {max_faces}")
 
 
-def _precheck(path: Path, fmt: str, size: int, max_faces: int, max_file_bytes: int) -> bytes | None:
-    """Refuse what trimesh must not parse; returns replacement file bytes (an OBJ with negative indices)."""
+# --- glTF compression and quantization ----------------------------------------------------------------
+# trimesh 5.2.4 reads neither EXT_meshopt_compression nor normalized integer UVs, and its Draco handler
+# logs a warning and leaves zeros when DracoPy fails.  So a glTF that needs any of these is decoded here
+# (the meshopt buffer views, the Draco primitives, integer POSITION/TEXCOORD_0 made float32) and written
+# out as a plain GLB that trimesh reads like any other: the same node transforms, the same primitives.
+# Decoded data is checked against what the accessors declare before anything is kept.
+
+DRACO = "KHR_draco_mesh_compression"
+MESHOPT = ("EXT_meshopt_compression", "KHR_meshopt_compression")
+#: required extensions that are honoured: the geometry ones are decoded here; the others change only
+#: materials, textures or lights, which are not read (UVs are read as stored)
+HONOURED_EXTENSIONS = frozenset({DRACO, *MESHOPT, "KHR_mesh_quantization", "KHR_lights_punctual"})
+_HONOURED_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_")
+_DTYPE = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_NORMALIZE = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
+_MESHOPT_MODES = {"ATTRIBUTES", "TRIANGLES", "INDICES"}
+_MESHOPT_FILTERS = {"NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL", "COLOR"}
+
+
+def _check_extensions(doc: dict) -> None:
+    required = doc.get("extensionsRequired", [])
+    if not isinstance(required, list):
+        raise MeshError("load_error", "extensionsRequired must be a list")
+    refused = [str(e)[:60] for e in required if not (e in HONOURED_EXTENSIONS or str(e).startswith(_HONOURED_PREFIXES))]
+    if refused:
+        raise MeshError("unsupported_extension", f"extensionsRequired names {', '.join(refused)}, which this loader "
+                                                 "cannot honour; the file is not read rather than read wrong")
+
+
+def _meshopt_of(view: dict) -> dict | None:
+    ext = view.get("extensions")
+    if not isinstance(ext, dict):
+        return None
+    for name in MESHOPT:
+        if name in ext:
+            if not isinstance(ext[name], dict):
+                raise MeshError("meshopt_decode_error", f"{name} must be an object")
+            return ext[name]
+    return None
+
+
+def _is_fallback(buffer: dict) -> bool:
+    ext = buffer.get("extensions")
+    return "uri" not in buffer and isinstance(ext, dict) and any(
+        isinstance(ext.get(n), dict) and ext[n].get("fallback") is True for n in MESHOPT)
+
+
+def _check_meshopt(doc: dict, buffer_len: list[int], fallback: set[int], max_faces: int, max_file_bytes: int) -> int:
+    """Validate every meshopt buffer view; returns the bytes they decode to."""
+    views, total = _items(doc, "bufferViews"), 0
+    for i, v in enumerate(views):
+        m = _meshopt_of(v)
+        if m is None:
+            if v.get("buffer") in fallback:
+                raise MeshError("buffer_size_mismatch", f"bufferViews[{i}] reads buffers[{v['buffer']}], a meshopt "
+                                                        "fallback buffer that holds no data")
+            continue
+        what = f"bufferViews[{i}] (meshopt)"
+        b = _index(m.get("buffer"), len(buffer_len), f"{what}.buffer")
+        if b in fallback:
+            raise MeshError("meshopt_decode_error", f"{what}: its compressed data is in the fallback buffer {b}")
+        start = _int(m.get("byteOffset", 0), f"{what}.byteOffset")
+        length = _int(m.get("byteLength"), f"{what}.byteLength", 1)
+        stride = _int(m.get("byteStride"), f"{what}.byteStride", 1)
+        count = _int(m.get("count"), f"{what}.count", 1)
+        mode, filt = m.get("mode"), m.get("filter", "NONE")
+        if start + length > buffer_len[b]:
+            raise MeshError("buffer_size_mismatch", f"{what} spans bytes {start}..{start + length} of buffers[{b}], "
+                                                    f"which declares {buffer_len[b]}")
+        if mode not in _MESHOPT_MODES or filt not in _MESHOPT_FILTERS:
+            raise MeshError("meshopt_decode_error", f"{what}: mode {mode!r} / filter {filt!r} unknown"[:300])
+        if (mode == "ATTRIBUTES" and (stride % 4 or stride > 256)) or (mode != "ATTRIBUTES" and stride not in (2, 4)):
+            raise MeshError("meshopt_decode_error", f"{what}: byteStride {stride} is not valid for mode {mode}")
+        if count * stride != v.get("byteLength"):
+            raise MeshError("meshopt_decode_error", f"{what}: count {count} x byteStride {stride} = "
+                                                    f"{count * stride} bytes, the view declares {v.get('byteLength')}")
+        if count > 3 * max_faces:
+            raise MeshError("memory_bomb", f"{what} declares {count} items > 3 x max_faces = {3 * max_faces}")
+        total += count * stride
+    if total > max_file_bytes:
+        raise MeshError("memory_bomb", f"meshopt buffer views decode to {total} bytes > {max_file_bytes}")
+    return total
+
+
+class _Buffers:
+    """The bytes of a checked glTF's buffers (GLB BIN chunk, data URI or file in the folder), read on demand."""
+
+    def __init__(self, doc: dict, path: Path, bin_range: tuple[int, int] | None):
+        self.doc, self.path, self.bin_range, self.cache = doc, path, bin_range, {}
+
+    def buffer(self, i: int) -> bytes:
+        if i not in self.cache:
+            b = self.doc["buffers"][i]
+            if "uri" not in b:  # a GLB's BIN chunk (checked: only buffer 0 of a GLB)
+                start, length = self.bin_range
+                with open(self.path, "rb") as fh:
+                    fh.seek(start)
+                    data = fh.read(length)
+            elif b["uri"].strip()[:5].lower() == "data:":
+                data = base64.b64decode(b["uri"].strip().partition(",")[2], validate=True)
+            else:
+                folder = Path(os.path.abspath(self.path)).parent
+                target = folder / b["uri"].strip()
+                data = (target if target.is_file() else folder / unquote(b["uri"].strip())).read_bytes()
+            self.cache[i] = data
+        return self.cache[i]
+
+
+def _meshopt_decode(src: bytes, m: dict, what: str) -> bytes:
+    try:
+        import meshopt
+    except ImportError:
+        raise MeshError("missing_dependency", "EXT_meshopt_compression needs the meshopt package") from None
+    count, stride, mode, filt = m["count"], m["byteStride"], m["mode"], m.get("filter", "NONE")
+    try:
+        out = meshopt.decode_gltf_buffer(src, count, stride, mode, None if filt == "NONE" else filt)
+    except (ValueError, RuntimeError, TypeError) as exc:
+        raise MeshError("meshopt_decode_error", f"{what}: {exc}"[:300]) from None
+    data = np.ascontiguousarray(out).tobytes()
+    if len(data) != count * stride:
+        raise MeshError("meshopt_decode_error", f"{what}: decoded {len(data)} bytes, {count * stride} declared")
+    return data
+
+
+def _read_accessor(doc: dict, view_data, i: int) -> np.ndarray:
+    """Accessor ``i`` as a ``(count, size)`` array of its component type (no sparse)."""
+    a = doc["accessors"][i]
+    dtype, k, n = np.dtype(_DTYPE[a["componentType"]]), _TYPE_SIZE[a["type"]], a["count"]
+    if "sparse" in a:
+        raise MeshError("unsupported_feature", f"accessors[{i}] is sparse: sparse accessors are not applied")
+    if "bufferView" not in a:
+        raise MeshError("load_error", f"accessors[{i}] has no bufferView (and no extension that fills it)")
+    data = view_data(a["bufferView"])
+    stride = doc["bufferViews"][a["bufferView"]].get("byteStride") or dtype.itemsize * k
+    raw = np.frombuffer(data, dtype=np.uint8)[a.get("byteOffset", 0):]
+    rows = np.lib.stride_tricks.as_strided(raw, (n, dtype.itemsize * k), (stride, 1)) if n else raw[:0].reshape(0, 0)
+    return np.ascontiguousarray(rows).view(dtype).reshape(n, k)
+
+
+def _as_float(values: np.ndarray, accessor: dict) -> np.ndarray:
+    """Integer attribute values as float32, as glTF defines them (``normalized``: divided by the type's max)."""
+    if values.dtype == np.float32 or values.dtype == np.float64:
+        return values.astype(np.float32)
+    out = values.astype(np.float64)
+    if accessor.get("normalized"):
+        out = np.maximum(out / _NORMALIZE[accessor["componentType"]], -1.0)
+    return out.astype(np.float32)
+
+
+def _draco_decode(blob: bytes, what: str):
+    if blob[:5] != b"DRACO" or len(blob) < 11:
+        raise MeshError("draco_decode_error", f"{what}: no Draco header (magic {blob[:5]!r})")
+    if blob[7] != 1:  # encoder type: 0 a point cloud, 1 a triangle mesh
+        raise MeshError("draco_decode_error", f"{what}: a Draco point cloud (encoder type {blob[7]}), not a mesh")
+    try:
+        import DracoPy
+    except ImportError:
+        raise MeshError("missing_dependency", "KHR_draco_mesh_compression needs DracoPy") from None
+    try:
+        decoded = DracoPy.decode(blob)
+    except Exception as exc:  # DracoPy raises FileTypeException (or ValueError) for every malformed buffer
+        raise MeshError("draco_decode_error", f"{what}: {type(exc).__name__}: {exc}"[:300]) from None
+    if getattr(decoded, "faces", None) is None:
+        raise MeshError("draco_decode_error", f"{what}: decoded a point cloud, not a mesh")
+    return decoded
+
+
+def _gltf_rewrite(doc: dict, path: Path, glb: bool, bin_range: tuple[int, int] | None, max_faces: int,
+                  max_file_bytes: int) -> bytes | None:
+    """A plain GLB (decoded meshopt views and Draco primitives, float POSITION/TEXCOORD_0) or None if not needed."""
+    views, accessors = doc.get("bufferViews", []), doc.get("accessors", [])
+    meshopt_views = {i for i, v in enumerate(views) if _meshopt_of(v) is not None}
+    draco, quantized = [], set()
+    for mi, m in enumerate(doc.get("meshes", [])):
+        for pi, p in enumerate(m.get("primitives", [])):
+            ext = p.get("extensions") if isinstance(p.get("extensions"), dict) else {}
+            attributes = p.get("attributes", {})
+            if DRACO in ext:
+                draco.append((f"meshes[{mi}].primitives[{pi}]", p, ext[DRACO]))
+            compressed = ext[DRACO].get("attributes") if isinstance(ext.get(DRACO), dict) else None
+            for name in ("POSITION", "TEXCOORD_0"):
+                if name in attributes and not (isinstance(compressed, dict) and name in compressed):
+                    a = accessors[_index(attributes[name], len(accessors), f"meshes[{mi}].primitives[{pi}].{name}")]
+                    if a.get("componentType") != 5126:
+                        quantized.add(attributes[name])
+    if not (meshopt_views or draco or quantized):
+        return None
+    buffers, decoded = _Buffers(doc, path, bin_range), {}
+
+    def view_data(i: int) -> bytes:
+        if i not in decoded:
+            v, m = views[i], _meshopt_of(views[i])
+            if m is None:
+                start = v.get("byteOffset", 0)
+                decoded[i] = buffers.buffer(v["buffer"])[start:start + v["byteLength"]]
+            else:
+                start = m.get("byteOffset", 0)
+                decoded[i] = _meshopt_decode(buffers.buffer(m["buffer"])[start:start + m["byteLength"]], m,
+                                             f"bufferViews[{i}]")
+        return decoded[i]
+
+    own_bin = glb and bool(doc.get("buffers")) and "uri" not in doc["buffers"][0]  # a GLB's BIN chunk grows
+    out = bytearray(buffers.buffer(0) if own_bin else b"")
+    new_views: list[dict] = []
+
+    def put(data: bytes) -> int:
+        out.extend(b"\0" * (-len(out) % 4))
+        new_views.append({"buffer": -1, "byteOffset": len(out), "byteLength": len(data)})  # -1: the new BIN
+        out.extend(data)
+        return -len(new_views)  # resolved to a view index below
+
+    replaced: dict[int, int] = {}  # meshopt view -> new view
+    for i in sorted(meshopt_views):
+        replaced[i] = put(view_data(i))
+    new_accessors: list[dict] = []
+
+    def accessor(like: dict, values: np.ndarray, component: int) -> int:
+        a = {k: v for k, v in like.items() if k not in ("sparse", "byteOffset", "normalized", "bufferView")}
+        a.update(componentType=component, bufferView=put(np.ascontiguousarray(values).tobytes()))
+        new_accessors.append(a)
+        return len(accessors) + len(new_accessors) - 1
+
+    floats = {i: accessor(accessors[i], _as_float(_read_accessor(doc, view_data, i), accessors[i]), 5126)
+              for i in sorted(quantized)}
+    for mi, m in enumerate(doc.get("meshes", [])):
+        for p in m.get("primitives", []):
+            for name in ("POSITION", "TEXCOORD_0"):
+                if p.get("attributes", {}).get(name) in floats:
+                    p["attributes"][name] = floats[p["attributes"][name]]
+    for what, p, ext in draco:
+        if not isinstance(ext, dict) or not isinstance(ext.get("attributes"), dict):
+            raise MeshError("draco_decode_error", f"{what}: {DRACO} needs a bufferView and an attributes object")
+        if p.get("mode", 4) != 4 or "indices" not in p:
+            raise MeshError("draco_decode_error", f"{what}: only indexed triangle lists are Draco-decoded")
+        mesh = _draco_decode(view_data(_index(ext.get("bufferView"), len(views), f"{what}.bufferView")), what)
+        by_id = {a["unique_id"]: a for a in mesh.attributes}
+        for name, uid in ext["attributes"].items():
+            if name not in p.get("attributes", {}):
+                continue
+            ai = _index(p["attributes"][name], len(accessors), f"{what}.attributes.{name}")
+            a = accessors[ai]
+            if uid not in by_id:
+                raise MeshError("draco_decode_error", f"{what}: {name} is Draco attribute {uid!r}, "
+                                                      f"the buffer has ids {sorted(by_id)}"[:300])
+            values = np.asarray(by_id[uid]["data"])
+            if values.ndim == 1 and values.size:
+                values = values.reshape(len(values), 1)
+            if values.shape != (a["count"], _TYPE_SIZE[a["type"]]):
+                raise MeshError("draco_decode_error", f"{what}: {name} decoded as {values.shape}, its accessor "
+                                                      f"declares ({a['count']}, {_TYPE_SIZE[a['type']]})")
+            if name == "POSITION" or name.startswith(("TEXCOORD_", "NORMAL")):
+                p["attributes"][name] = accessor(a, _as_float(values, a), 5126)
+            else:
+                p["attributes"][name] = accessor(a, values.astype(_DTYPE[a["componentType"]]), a["componentType"])
+        faces = np.asarray(mesh.faces).reshape(-1)
+        ia = accessors[_index(p["indices"], len(accessors), f"{what}.indices")]
+        if len(faces) != ia["count"] or (len(faces) and faces.max() >= len(mesh.points)):
+            raise MeshError("draco_decode_error", f"{what}: decoded {len(faces)} indices (max {faces.max(initial=0)}) "
+                                                  f"for {len(mesh.points)} points; the accessor declares {ia['count']}")
+        p["indices"] = accessor(ia, faces.astype(np.uint32), 5125)
+        del p["extensions"][DRACO]
+    # the new BIN is buffer 0: a GLB's own BIN grows, otherwise a new first buffer is inserted
+    shift = 0 if own_bin else 1
+    doc_buffers = doc.setdefault("buffers", [])
+    if shift:
+        doc_buffers.insert(0, {"byteLength": 0})
+    for i, v in enumerate(views):
+        if i in replaced:
+            continue
+        v["buffer"] = v["buffer"] + shift
+    for b in doc_buffers:
+        if _is_fallback(b):  # trimesh reads every buffer; no view reads this one any more
+            b.clear()
+            b.update(byteLength=1, uri="data:application/octet-stream;base64,AA==")
+    doc_buffers[0] = {"byteLength": len(out)} if out else {"byteLength": 4}
+    n_views = len(views)
+    for nv in new_views:
+        nv["buffer"] = 0
+    resolve = lambda ref: n_views + (-ref - 1) if isinstance(ref, int) and ref < 0 else ref  # noqa: E731
+    for i, ref in replaced.items():
+        v = views[i]
+        keep = {k: v[k] for k in ("byteStride", "target", "name") if k in v}
+        v.clear()
+        v.update(new_views[-ref - 1], **keep)
+    views.extend(new_views)
+    doc["bufferViews"] = views
+    doc["accessors"] = accessors + new_accessors
+    for a in doc["accessors"]:
+        if "bufferView" in a:
+            a["bufferView"] = resolve(a["bufferView"])
+    for img in doc.get("images", []):
+        if "bufferView" in img:
+            img["bufferView"] = resolve(img["bufferView"])
+    for key in ("extensionsRequired", "extensionsUsed"):
+        if key in doc:
+            doc[key] = [e for e in doc[key] if e != DRACO and e not in MESHOPT]
+    if not out:
+        out.extend(b"\0" * 4)
+    js = json.dumps(doc, separators=(",", ":")).encode()
+    js += b" " * (-len(js) % 4)
+    out.extend(b"\0" * (-len(out) % 4))
+    return (struct.pack("<4sII", GLB_MAGIC, 2, 12 + 8 + len(js) + 8 + len(out)) + struct.pack("<II", len(js), GLB_JSON)
+            + js + struct.pack("<II", len(out), GLB_BIN) + bytes(out))
+
+
+# --- COLLADA ----------------------------------------------------------------------------------------
+# pycollada parses with lxml where it is installed (which resolves entities and reads local files named
+# by an external entity) and with the standard library's expat otherwise.  Either way a DOCTYPE that
+# declares entities or names an external DTD is refused before any parser builds a tree, and the file
+# is handed over as bytes with a resolver that reads nothing, so no image (or other URI) it names is
+# ever opened.  The instance graph (<instance_node>, <instance_geometry>) is a DAG that trimesh walks in
+# full: its placed face count is computed here, so a node instanced 10 times in 10 levels is refused
+# before it is expanded.
+
+#: geometry placements trimesh would make (each copies the geometry's arrays)
+MAX_DAE_INSTANCES = 100_000
+_DAE_PRIMS = {"triangles", "polylist", "polygons"}  # what pycollada turns into triangles
+_NON_FINITE = re.compile(r"(?i)nan|inf")
+
+
+def _local(tag) -> str:
+    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
+
+
+def _dae_scan(data: bytes) -> None:
+    """A streaming expat pass: well-formed XML, no entity declarations, no external DTD."""
+    import xml.parsers.expat
+
+    def doctype(name, sysid, pubid, has_internal_subset):
+        if sysid or pubid:
+            raise MeshError("xml_entities", f"its DOCTYPE names an external DTD ({(sysid or pubid)[:80]!r}); "
+                                            "it is not read")
+
+    def entity(name, is_parameter, value, base, sysid, pubid, notation):
+        where = f"an external entity ({(sysid or pubid or '')[:80]!r})" if value is None else "an entity"
+        raise MeshError("xml_entities", f"its DOCTYPE declares {where} {name!r}: XML entities are refused "
+                                        "(entity expansion bombs, external entities)")
+
+    parser = xml.parsers.expat.ParserCreate()
+    parser.StartDoctypeDeclHandler = doctype
+    parser.EntityDeclHandler = entity
+    parser.UnparsedEntityDeclHandler = lambda name, *rest: entity(name, False, None, None, "unparsed", None, None)
+    parser.SetParamEntityParsing(xml.parsers.expat.XML_PARAM_ENTITY_PARSING_NEVER)
+    try:
+        parser.Parse(data, True)
+    except xml.parsers.expat.ExpatError as exc:
+        raise MeshError("bad_xml", f"not well-formed XML: {exc}"[:300]) from None
+
+
+def _dae_faces(root) -> tuple[int, int]:
+    """``(triangles, geometry instances)`` the default scene places, from the index lists."""
+    geoms, nodes = {}, {}
+    for el in root.iter():
+        tag = _local(el.tag)
+        if tag == "geometry" and el.get("id"):
+            n = 0
+            for mesh in el:
+                if _local(mesh.tag) not in ("mesh", "convex_mesh"):
+                    continue
+                for prim in mesh:
+                    kind = _local(prim.tag)
+                    if kind not in _DAE_PRIMS:
+                        continue
+                    offsets = [int(i.get("offset", 0)) for i in prim if _local(i.tag) == "input"
+                               and str(i.get("offset", "0")).isdigit()]
+                    stride = max(offsets, default=0) + 1
+                    ps = [p for p in prim if _local(p.tag) == "p"]
+                    if kind == "triangles":
+                        n += sum(len((p.text or "").split()) for p in ps) // (3 * stride)
+                    elif kind == "polylist":
+                        for vc in prim:
+                            if _local(vc.tag) == "vcount":
+                                counts = [int(c) for c in (vc.text or "").split() if c.isdigit()]
+                                n += sum(c - 2 for c in counts if c >= 3)
+                    else:
+                        n += sum(max(len((p.text or "").split()) // stride - 2, 0) for p in ps)
+                    for p in ps:
+                        if "-" in (p.text or ""):
+                            raise MeshError("index_out_of_range", f"geometry {el.get('id')!r}: a negative index "
+                                                                  "in its <p> (numpy would wrap it around)")
+            for arr in el.iter():
+                if _local(arr.tag) == "float_array" and _NON_FINITE.search(arr.text or ""):
+                    raise MeshError("non_finite_vertices", f"geometry {el.get('id')!r}: float_array "
+                                                           f"{arr.get('id')!r} holds NaN or Inf (pycollada reads "
+                                                           "them as 0)")
+            geoms[el.get("id")] = n
+        elif tag == "node" and el.get("id"):
+            nodes.setdefault(el.get("id"), el)
+    scenes = {el.get("id"): el for el in root.iter() if _local(el.tag) == "visual_scene"}
+    roots = None
+    for el in root.iter():
+        if _local(el.tag) == "instance_visual_scene":
+            scene = scenes.get((el.get("url") or "").lstrip("#"))
+            roots = [c for c in scene if _local(c.tag) == "node"] if scene is not None else None
+    if roots is None:
+        raise MeshError("empty", "no <scene> whose <instance_visual_scene> names a visual scene: nothing is placed")
+    memo: dict[int, tuple[int, int]] = {}
+    on_path: set[int] = set()
+
+    def targets(node):
+        for c in node:
+            t = _local(c.tag)
+            if t == "node":
+                yield c
+            elif t == "instance_node":
+                target = nodes.get((c.get("url") or "").lstrip("#"))
+                if target is not None:
+                    yield target
+
+    stack = [(r, False) for r in roots]
+    while stack:
+        node, leaving = stack.pop()
+        key = id(node)
+        if leaving:
+            on_path.discard(key)
+            faces = sum(geoms.get((c.get("url") or "").lstrip("#"), 0) for c in node
+                        if _local(c.tag) == "instance_geometry")
+            count = sum(1 for c in node if _local(c.tag) == "instance_geometry")
+            for t in targets(node):
+                faces, count = faces + memo[id(t)][0], count + memo[id(t)][1]
+            memo[key] = (faces, count)
+            continue
+        if key in memo:
+            continue
+        if key in on_path:
+            raise MeshError("load_error", f"the node graph has a cycle through node {node.get('id')!r}")
+        on_path.add(key)
+        stack.append((node, True))
+        stack.extend((t, False) for t in targets(node) if id(t) not in memo)
+    return sum(memo[id(r)][0] for r in roots), sum(memo[id(r)][1] for r in roots)
+
+
+def _check_dae(path: Path, max_faces: int) -> tuple[bytes, int]:
+    """The file's bytes, checked, and the triangles its default scene places."""
+    import xml.etree.ElementTree as ET
+
+    data = path.read_bytes()
+    if data[:4] == b"PK\x03\x04":
+        raise MeshError("bad_xml", "a zip archive (.zae), not COLLADA XML: it is not unpacked")
+    _dae_scan(data)
+    try:
+        root = ET.fromstring(data)  # safe now: no entity declarations, no external DTD
+    except ET.ParseError as exc:
+        raise MeshError("bad_xml", f"not well-formed XML: {exc}"[:300]) from None
+    if _local(root.tag) != "COLLADA":
+        raise MeshError("bad_xml", f"the root element is <{_local(root.tag)[:40]}>, not <COLLADA>")
+    faces, instances = _dae_faces(root)
+    if faces > max_faces:
+        raise MeshError("too_many_faces", f"its scene places {faces} faces > {max_faces}")
+    if instances > MAX_DAE_INSTANCES:
+        raise MeshError("memory_bomb", f"its scene places {instances} geometry instances > {MAX_DAE_INSTANCES}")
+    return data, faces
+
+
+def _precheck(path: Path, fmt: str, size: int, max_faces: int,
+              max_file_bytes: int) -> tuple[bytes | None, str, int | None]:
+    """Refuse what trimesh must not parse.  Returns ``(replacement bytes or None, their format, faces the scene
+    must hold or None)``: an OBJ with negative indices made absolute, a glTF decoded into a plain GLB, a
+    COLLADA file's own bytes (read once, parsed from memory)."""
     folder = Path(os.path.abspath(path)).parent  # where trimesh's resolver looks
-    if fmt == "glb":
-        js, bin_len = _read_glb(path, size)
-        _check_gltf(js, folder, bin_len, size, glb=True, max_faces=max_faces, max_file_bytes=max_file_bytes)
-    elif fmt == "gltf":
-        _check_gltf(path.read_bytes(), folder, None, size, glb=False, max_faces=max_faces,
-                    max_file_bytes=max_file_bytes)
-    elif fmt == "obj":
-        return _check_obj(path.read_bytes(), max_faces)
-    elif fmt == "ply":
+    if fmt in ("glb", "gltf"):
+        if fmt == "glb":
+            js, bin_len, bin_at = _read_glb(path, size)
+        else:
+            js, bin_len, bin_at = path.read_bytes(), None, 0
+        doc = _check_gltf(js, folder, bin_len, size, glb=fmt == "glb", max_faces=max_faces,
+                          max_file_bytes=max_file_bytes)
+        plain = _gltf_rewrite(doc, path, fmt == "glb", (bin_at, bin_len or 0), max_faces, max_file_bytes)
+        return plain, "glb", None
+    if fmt == "obj":
+        return _check_obj(path.read_bytes(), max_faces), fmt, None
+    if fmt == "ply":
         _check_ply(path, size, max_faces)
     elif fmt == "off":
         _check_off(path, max_faces)
-    return None
+    elif fmt == "dae":
+        data, faces = _check_dae(path, max_faces)
+        return data, "dae", faces
+    return None, fmt, None
 
 
 def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
@@ -432,7 +904,7 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     if size > max_file_bytes:
         raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
     try:
-        text = _precheck(path, fmt, size, max_faces, max_file_bytes)
+        text, load_fmt, expect_faces = _precheck(path, fmt, size, max_faces, max_file_bytes)
     except MeshError:
         raise
     except Exception as exc:  # an unreadable header, a name the file system refuses
@@ -440,9 +912,17 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     try:
         if text is None:
             scene = trimesh.load(str(path), file_type=fmt, force="scene", process=False)
-        else:  # an OBJ whose negative indices were resolved
-            scene = trimesh.load(io.BytesIO(text), file_type=fmt, force="scene", process=False,
-                                 resolver=trimesh.resolvers.FilePathResolver(str(path)))
+        else:  # an OBJ whose negative indices were resolved, a decoded glTF, a COLLADA file's bytes
+            resolver = _NoFiles() if fmt == "dae" else trimesh.resolvers.FilePathResolver(str(path))
+            quiet = _QUIET_IMAGES if fmt == "dae" else None
+            try:
+                if quiet:  # trimesh logs a traceback for every image the resolver does not read
+                    logging.getLogger("trimesh").addFilter(quiet)
+                scene = trimesh.load(io.BytesIO(text), file_type=load_fmt, force="scene", process=False,
+                                     resolver=resolver)
+            finally:
+                if quiet:
+                    logging.getLogger("trimesh").removeFilter(quiet)
     except MeshError:
         raise
     except IndexError as exc:  # trimesh indexes vertex arrays with the file's face indices
@@ -453,6 +933,11 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
         raise MeshError("missing_dependency", f"{exc}"[:400]) from None
     except Exception as exc:  # trimesh raises many types for malformed files
         raise MeshError("load_error", f"{type(exc).__name__}: {exc}"[:400]) from None
+    if expect_faces is not None:  # pycollada skips a geometry or node it cannot parse, and trimesh goes on
+        placed = sum(len(getattr(scene.geometry[scene.graph[n][1]], "faces", ())) for n in scene.graph.nodes_geometry)
+        if placed != expect_faces:
+            raise MeshError("load_error", f"its scene places {expect_faces} triangles, {placed} were loaded: a "
+                                          "geometry or node that did not parse was skipped")
     try:
         prims = _flatten(scene, max_faces, weld_tolerance, clean)
     except MeshError:
@@ -462,6 +947,36 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     if fmt == "obj" and not all(p.has_uv for p in prims):
         _obj_diagnose(path, uv=True)  # trimesh drops the UVs of a file with a UV index out of range: say so
     return prims
+
+
+def _quiet_images(record: logging.LogRecord) -> bool:
+    return not str(record.msg).startswith(("unable to load", "failed to load"))
+
+
+_QUIET_IMAGES = _quiet_images
+
+
+def _NoFiles():
+    """A trimesh resolver that reads nothing: a COLLADA file's images are not needed for its UVs."""
+    import trimesh
+
+    class NoFiles(trimesh.resolvers.Resolver):
+        def __init__(self):
+            pass
+
+        def get(self, name):
+            raise FileNotFoundError(f"{str(name)[:80]!r} is not read (images are not loaded)")
+
+        def write(self, name, data):
+            raise PermissionError("nothing is written")
+
+        def namespaced(self, namespace):
+            return self
+
+        def keys(self):
+            return iter(())
+
+    return NoFiles()
 
 
 def _obj_diagnose(path: Path, uv: bool) -> None:
