@@ -23,6 +23,7 @@ DEFAULTS: dict = {
         "max_vertices": 500,
         "overlap_rel_area": 1e-6,
         "drop_cross_island_overlap": False,
+        "drop_overlapping_objects": False,
     },
     "unwrap": {"backend": "blender", "iterations": 640, "tolerance": 1e-5, "first_round": 10, "timeout_s": 120.0},
     "score": {

@@ -154,3 +154,32 @@ def test_config_overrides_parse_toml_values():
     assert parse_override("filter.drop_cross_island_overlap=true") == ("filter", "drop_cross_island_overlap", True)
     with pytest.raises(ValueError):
         parse_override("iterations=3")
+
+
+def test_validate_names_the_kind_of_difference_and_whether_lscm_reproduces_it():
+    import pandas as pd
+
+    from artuv_bench.curate.split import island_row
+    from artuv_bench.curate.validate import Validate
+    from artuv_bench.islands import Island
+
+    P, F = grid(8, 3)
+    P = P * [3.0, 1.0]
+    V = np.c_[P, 0.05 * P[:, 0] ** 2]       # a gently bent strip: LSCM is close to isometric
+    ms = P.copy()                            # "Minimum Stretch": the flattened strip
+    artists = {"turned": P @ rot(30).T, "stretched": P * [1.0, 2.5],
+               "bent": np.c_[P[:, 0], P[:, 1] + 0.6 * np.sin(P[:, 0] * 2.0)]}
+    split = pd.DataFrame([island_row(k, 0, "", 0, Island(V, F, uv, np.arange(len(F)))) for k, uv in artists.items()])
+    unwrap = pd.DataFrame({"island_id": split["island_id"], "uv_unwrap": [ms.reshape(-1)] * 3})
+    select = pd.DataFrame({"island_id": split["island_id"], "object_id": split["object_id"], "ssim": 0.7,
+                           "status": "ok", "reason": "", "error": ""})
+    cfg = load_config(overrides={"score": {"alignment": "axis", "resolution": 96}})
+    rows = {r["object_id"]: r for r in Validate().process({"split": split, "unwrap": unwrap, "select": select}, cfg).rows}
+    assert {k: r["difference"] for k, r in rows.items()} == {"turned": "orientation", "stretched": "scale", "bent": "shape"}
+    assert abs(rows["turned"]["rotation_deg"]) == pytest.approx(30, abs=1e-6)
+    # LSCM lays the strip along u: with the axis alignment it does not reproduce the artist's 30 degree tilt
+    assert rows["turned"]["ssim_lscm"] < 0.8 and not rows["turned"]["reproduced_by_lscm"]
+    cfg = load_config(overrides={"score": {"alignment": "rotate", "resolution": 96}})
+    rows = {r["object_id"]: r for r in Validate().process({"split": split, "unwrap": unwrap, "select": select}, cfg).rows}
+    assert rows["turned"]["reproduced_by_lscm"] and rows["turned"]["ssim_lscm"] > 0.95
+    assert all(r["status"] == "ok" for r in rows.values())

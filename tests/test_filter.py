@@ -79,3 +79,20 @@ def test_islands_of_different_primitives_do_not_overlap_each_other(cfg):
     rows = [island_row("obj", 0, "p0", 0, a), island_row("obj", 1, "p1", 0, b)]
     out = Filter().process({"split": pd.DataFrame(rows)}, cfg).rows
     assert [r["cross_overlap_islands"] for r in out] == [0, 0]
+
+
+def test_whole_objects_with_overlapping_islands_are_dropped_when_asked(cfg):
+    pair = split_islands(mirrored_pair(4))
+    rows = [island_row("overlapping", 0, "p", k, isl) for k, isl in enumerate(pair)]
+    # a third island of the same object that overlaps nothing, and a clean object
+    rows.append(island_row("overlapping", 1, "q", 0, sheet()))
+    rows.append(island_row("clean", 0, "p", 0, sheet()))
+    split = pd.DataFrame(rows)
+    out = {(r["object_id"], r["primitive"], r["island"]): r for r in Filter().process({"split": split}, cfg).rows}
+    assert all(r["status"] == "ok" for r in out.values())  # off by default
+    c = copy.deepcopy(cfg)
+    c["filter"]["drop_overlapping_objects"] = True
+    out = {(r["object_id"], r["primitive"], r["island"]): r for r in Filter().process({"split": split}, c).rows}
+    assert {k: r["reason"] for k, r in out.items()} == {
+        ("overlapping", 0, 0): "object_overlap", ("overlapping", 0, 1): "object_overlap",
+        ("overlapping", 1, 0): "object_overlap", ("clean", 0, 0): ""}

@@ -5,7 +5,10 @@ Checks, first failing one named: ``degenerate`` (NaN/Inf, zero 3D or UV area),
 more), ``non_manifold`` (an edge in three or more faces), ``not_disk`` (no
 boundary, several boundary loops, or a handle), ``uv_overlap`` (folded triangles
 or two triangles overlapping with positive area), and, only when
-``drop_cross_island_overlap`` is set, ``overlaps_other_island``.  Overlap with
+``drop_cross_island_overlap`` is set, ``overlaps_other_island``; then, only when
+``drop_overlapping_objects`` is set (the paper "filtered out cases with overlapping UV
+maps"), every island of an object in which any two islands overlap gets
+``object_overlap`` (the whole object goes, as the paper's filter would).  Overlap with
 other islands is always measured (within the same primitive, i.e. the same
 material: islands of different materials sample different textures).
 """
@@ -57,6 +60,11 @@ class Filter(Stage):
         rows = []
         for (_oid, _prim), group in df.groupby(["object_id", "primitive"], sort=True):
             rows.extend(self._primitive(group.to_dict("records"), c))
+        if c["drop_overlapping_objects"]:
+            overlapping = {r["object_id"] for r in rows if r["cross_overlap_islands"] > 0}
+            for r in rows:
+                if r["object_id"] in overlapping and r["status"] == "ok":
+                    r.update(status("object_overlap", "islands of this object overlap each other in UV"))
         return StageResult(rows)
 
     def _primitive(self, islands: list[dict], c: dict) -> list[dict]:

@@ -38,12 +38,14 @@ from .score import Score
 from .select import Select
 from .split import Split
 from .unwrap import Unwrap
+from .validate import Validate
 
-STAGES: tuple[Stage, ...] = (Ingest(), Split(), Filter(), Unwrap(), Score(), Select())
+STAGES: tuple[Stage, ...] = (Ingest(), Split(), Filter(), Unwrap(), Score(), Select(), Validate())
 BY_NAME = {s.name: s for s in STAGES}
 #: config sections each stage reads (they enter its fingerprint)
 CONFIG_OF = {"ingest": ("ingest",), "split": ("ingest", "split"), "filter": ("filter",),
-             "unwrap": ("unwrap",), "score": ("score",), "select": ("select",)}
+             "unwrap": ("unwrap",), "score": ("score",), "select": ("select",),
+             "validate": ("score", "select")}
 
 
 def _marker(out: Path, stage: str, shard: int) -> dict | None:

@@ -121,7 +121,7 @@ def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float
     return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
 
 
-ALIGNMENTS = ("none", "box", "translate_scale", "axis", "rotate")
+ALIGNMENTS = ("none", "box", "translate_scale", "axis", "rotate", "affine")
 SCORE_STYLES = ("silhouette", "normals", "both")
 
 
@@ -196,7 +196,10 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
     ``box``: each layout fitted to the unit square by its own box; ``translate_scale``:
     both centred and scaled to RMS radius 1; ``axis``: then the unwrap turned to its
     minimum-area box's axes and by the quarter turn closest to the artist's
-    (:func:`axis_align`); ``rotate``: instead rotated onto the artist UV by any angle (Horn).  Mirroring (``allow_reflection``, by winding) applies to every alignment but
+    (:func:`axis_align`); ``rotate``: instead rotated onto the artist UV by any angle (Horn);
+    ``affine``: the least-squares affine map of the unwrap onto the artist UV (any rotation,
+    mirroring and non-uniform scale or shear: what is left is shape), both then normalised
+    by the artist UV's centre and RMS radius.  Mirroring (``allow_reflection``, by winding) applies to every alignment but
     ``none``.  ``unit_frame``: render in the fixed unit-square frame rather than a frame
     fitted around both.
     """
@@ -213,6 +216,12 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
         return unit_box(uv_artist), unit_box(src), True, reflected
     if alignment == "translate_scale":
         return normalise(uv_artist), normalise(src), False, reflected
+    if alignment == "affine":
+        X = np.c_[uv_unwrap, np.ones(len(uv_unwrap))]
+        A, *_ = np.linalg.lstsq(X, uv_artist, rcond=None)
+        c = uv_artist.mean(axis=0)
+        r = float(np.sqrt(((uv_artist - c) ** 2).sum(axis=1).mean())) or 1.0
+        return (uv_artist - c) / r, (X @ A - c) / r, False, False
     if alignment == "axis":
         return normalise(uv_artist), axis_align(src, uv_artist), False, reflected
     al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)

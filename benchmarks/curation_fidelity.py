@@ -1,0 +1,325 @@
+"""What the curation's SSIM band holds: Minimum Stretch iterations, backends and scoring variants.
+
+    python benchmarks/curation_fidelity.py --run base=RUN --run realistic=RUN [--per-corpus 800]
+                                           [--jobs 2] [--cache runs/fidelity] [--write docs/curation.md]
+
+Not a speed benchmark: a validation of the dataset's meaning (issue 11).  From each curation run
+(its ``split`` and ``filter`` tables) it draws a deterministic sample of the islands the filter
+kept (ranked by the sha256 of the island id), and for every sampled island computes
+
+- Blender's Minimum Stretch at 10, 25, 50 and 100 iterations and to convergence (the stopping
+  rule of :mod:`artuv_bench.unwrap`), libigl's SLIM to convergence, and libigl's LSCM (two
+  boundary pins), with the time inside each solver, the scale-free symmetric Dirichlet energy
+  and the scale-free ArtUV distortion of each layout;
+- the SSIM to the artist UV of these layouts under every scoring variant of :data:`VARIANTS`
+  (alignment, mirroring, render style, resolution: the ``[score]`` config);
+
+caches one row per island (``--cache``) and writes three tables into ``docs/curation.md``
+(sections between ``<!-- fidelity-...:start/end -->`` markers): iterations, backends, variants.
+
+The band is the paper's: 0.5 <= SSIM <= 0.8.  "Reproduced": an automatic layout (converged
+Minimum Stretch or LSCM) scores above the band's upper bound against the artist UV, i.e. the
+island needs no artist to look like that.  A band that holds artist edits has a low reproduced share.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+LO, HI = 0.5, 0.8
+FIXED = (10, 25, 50, 100)
+BUDGET, TOL = 640, 1e-5
+#: name -> (alignment, allow_reflection, style, resolution); the first is the old default
+VARIANTS: dict[str, tuple[str, bool, str, int]] = {
+    "rotate+mirror, silhouette, 256 (old default)": ("rotate", True, "silhouette", 256),
+    "rotate+mirror, normals, 256": ("rotate", True, "normals", 256),
+    "rotate+mirror, both, 256": ("rotate", True, "both", 256),
+    "rotate+mirror, silhouette, 64": ("rotate", True, "silhouette", 64),
+    "axis+mirror, silhouette, 256": ("axis", True, "silhouette", 256),
+    "axis+mirror, normals, 256": ("axis", True, "normals", 256),
+    "axis+mirror, both, 256": ("axis", True, "both", 256),
+    "axis+mirror, silhouette, 64": ("axis", True, "silhouette", 64),
+    "axis, no mirror, silhouette, 256": ("axis", False, "silhouette", 256),
+    "translate_scale+mirror, silhouette, 256": ("translate_scale", True, "silhouette", 256),
+    "box+mirror, silhouette, 256": ("box", True, "silhouette", 256),
+    "none, silhouette, 256": ("none", False, "silhouette", 256),
+}
+#: variants whose SSIM is also computed for every iteration setting and the libigl backend
+FULL = ("rotate+mirror, silhouette, 256 (old default)", "axis+mirror, silhouette, 256",
+        "axis+mirror, normals, 256", "axis+mirror, both, 256")
+BASE_LAYOUTS = ("ms10", "ms_conv", "lscm")
+ALL_LAYOUTS = ("ms10", "ms25", "ms50", "ms100", "ms_conv", "slim_conv", "lscm")
+
+
+def key(v: str) -> str:
+    return hashlib.sha1(v.encode()).hexdigest()[:8]
+
+
+def sample(run: Path, n: int) -> pd.DataFrame:
+    from artuv_bench.store import read_part  # noqa: F401  (the run's parts are plain Parquet)
+
+    parts = sorted((run / "split").glob("part-*.parquet"))
+    split = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+    filt = pd.concat([pd.read_parquet(p, columns=["island_id", "status"])
+                      for p in sorted((run / "filter").glob("part-*.parquet"))], ignore_index=True)
+    kept = split[split["island_id"].isin(set(filt.loc[filt["status"] == "ok", "island_id"]))].copy()
+    kept["rank"] = [hashlib.sha256(i.encode()).hexdigest() for i in kept["island_id"]]
+    return kept.sort_values("rank").head(n).reset_index(drop=True)
+
+
+def lscm(V, F):
+    import igl
+
+    F64 = np.ascontiguousarray(F, dtype=np.int64)
+    bnd = igl.boundary_loop(F64)
+    P = V[bnd]
+    d = ((P[:, None] - P[None]) ** 2).sum(-1)
+    i, j = np.unravel_index(np.argmax(d), d.shape)
+    t0 = time.perf_counter()
+    res = igl.lscm(np.ascontiguousarray(V), F64, np.array([bnd[i], bnd[j]], dtype=np.int64),
+                   np.array([[0.0, 0.0], [1.0, 0.0]]))
+    uv = np.asarray(res[0] if isinstance(res, tuple) else res, dtype=np.float64)
+    return uv, time.perf_counter() - t0
+
+
+def distortion_sf(V, F, uv) -> float:
+    from artuv_bench.geometry import triangle_areas_3d
+    from artuv_bench.metrics.distortion import distortion_scale_free
+    from artuv_bench.metrics.jacobian import face_jacobians, singular_values
+
+    J, valid = face_jacobians(V[F], uv[F])
+    s1, s2, _ = singular_values(J)
+    return float(distortion_scale_free(s1, s2, triangle_areas_3d(V, F), valid))
+
+
+def affine_ssim(V, F, uv_artist, uv, style, resolution) -> float:
+    """SSIM after the least-squares affine map of ``uv`` onto the artist UV (shape up to any linear map)."""
+    from artuv_bench.align import normalise
+    from artuv_bench.curate.score import structural_similarity
+    from artuv_bench.render import frame, render_uv
+
+    X = np.c_[uv, np.ones(len(uv))]
+    A, *_ = np.linalg.lstsq(X, uv_artist, rcond=None)
+    P, Q = normalise(uv_artist), None
+    mapped = X @ A
+    Q = (mapped - uv_artist.mean(axis=0)) / np.sqrt(((uv_artist - uv_artist.mean(axis=0)) ** 2).sum(1).mean())
+    origin, scale = frame(P, Q, resolution=resolution, margin_px=4)
+    vals = []
+    for st in (("silhouette", "normals") if style == "both" else (style,)):
+        a, b = render_uv(np.stack([P, Q]), F, resolution, style=st, V=V, origin=origin, scale=scale)
+        vals.append(structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None))
+    return float(np.mean(vals))
+
+
+def island_row(r: dict) -> dict:
+    from artuv_bench.curate.score import ssim_score
+    from artuv_bench.curate.split import island_arrays
+    from artuv_bench.unwrap import NotConverged, UnwrapError, sd_energy, unwrap_chart
+
+    V, F, uv_art = island_arrays(r)
+    out = {"island_id": r["island_id"], "object_id": r["object_id"], "corpus": r["corpus"],
+           "n_vertices": len(V), "energy_artist": sd_energy(V, F, uv_art),
+           "distortion_artist": distortion_sf(V, F, uv_art)}
+    layouts = {}
+    for name, call in [*[(f"ms{k}", (lambda k=k: unwrap_chart(V, F, "blender", k))) for k in FIXED],
+                       ("ms_conv", lambda: unwrap_chart(V, F, "blender", BUDGET, TOL)),
+                       ("slim_conv", lambda: unwrap_chart(V, F, "slim", BUDGET, TOL))]:
+        try:
+            res = call()
+            ok = True
+        except NotConverged as exc:
+            res, ok = exc.result, False
+        except UnwrapError as exc:
+            out[f"{name}_error"] = exc.reason
+            continue
+        layouts[name] = res.uv
+        out.update({f"{name}_seconds": res.call_seconds, f"{name}_iterations": res.iterations,
+                    f"{name}_converged": ok, f"{name}_energy": res.energy,
+                    f"{name}_distortion": distortion_sf(V, F, res.uv)})
+    try:
+        layouts["lscm"], out["lscm_seconds"] = lscm(V, F)
+        out["lscm_energy"], out["lscm_distortion"] = sd_energy(V, F, layouts["lscm"]), distortion_sf(V, F, layouts["lscm"])
+    except Exception as exc:  # noqa: BLE001 - a failed LSCM is a result
+        out["lscm_error"] = type(exc).__name__
+    for vname, (alignment, mirror, style, res_px) in VARIANTS.items():
+        names = ALL_LAYOUTS if vname in FULL else BASE_LAYOUTS
+        for lname in names:
+            if lname in layouts:
+                s = ssim_score(V, F, uv_art, layouts[lname], resolution=res_px, style=style,
+                               allow_reflection=mirror, alignment=alignment)
+                out[f"ssim_{key(vname)}_{lname}"] = s["ssim"]
+                if lname == "ms_conv" and vname == next(iter(VARIANTS)):
+                    out["rotation_deg"], out["reflected"] = s["rotation_deg"], s["reflected"]
+    if "ms_conv" in layouts:
+        for style in ("silhouette", "normals"):
+            out[f"affine_{style}"] = affine_ssim(V, F, uv_art, layouts["ms_conv"], style, 256)
+    return out
+
+
+def _chunk(rows: list[dict]) -> list[dict]:
+    import bpy  # noqa: F401  (before anything that loads pymeshlab)
+
+    return [island_row(r) for r in rows]
+
+
+def compute(runs: dict[str, Path], per_corpus: int, jobs: int, cache: Path) -> pd.DataFrame:
+    from joblib import Parallel, delayed
+
+    cache.mkdir(parents=True, exist_ok=True)
+    frames = []
+    for corpus, run in runs.items():
+        path = cache / f"{corpus}-{per_corpus}.parquet"
+        if path.is_file():
+            frames.append(pd.read_parquet(path))
+            continue
+        s = sample(run, per_corpus)
+        s["corpus"] = corpus
+        rows = s.to_dict("records")
+        chunks = [rows[i:i + 20] for i in range(0, len(rows), 20)]
+        t0 = time.perf_counter()
+        done = Parallel(n_jobs=jobs, backend="loky")(delayed(_chunk)(c) for c in chunks)
+        df = pd.DataFrame([r for c in done for r in c])
+        df.attrs["wall_s"] = time.perf_counter() - t0
+        df.to_parquet(path)
+        frames.append(df)
+        print(f"{corpus}: {len(df)} islands in {time.perf_counter() - t0:.0f} s", flush=True)
+    return pd.concat(frames, ignore_index=True)
+
+
+def band(x: pd.Series) -> pd.Series:
+    return (x >= LO) & (x <= HI)
+
+
+def pct(x) -> str:
+    return f"{100 * float(np.mean(x)):.1f}%" if len(x) else "-"
+
+
+def iterations_table(df: pd.DataFrame) -> str:
+    vold, vnew = FULL[0], FULL[1]
+    lines = ["| corpus | Minimum Stretch | iterations (median) | converged | ms per island (inside the solver) "
+             "| time vs 10 it. | median energy - 4 | median scale-free distortion "
+             f"| band share, old score | band share, {vnew} |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for corpus, g in df.groupby("corpus", sort=False):
+        base = g["ms10_seconds"].mean()
+        for name, label in [*[(f"ms{k}", f"{k} iterations") for k in FIXED], ("ms_conv", "converged (budget 640, tol 1e-5)")]:
+            col = f"{name}_seconds"
+            if col not in g:
+                continue
+            conv = pct(g[f"{name}_converged"]) if name == "ms_conv" else "-"
+            lines.append(
+                f"| {corpus} | {label} | {g[f'{name}_iterations'].median():.0f} | {conv} | {1000 * g[col].mean():.1f} "
+                f"| {g[col].mean() / base:.1f}x | {np.nanmedian(g[f'{name}_energy'] - 4):.2e} "
+                f"| {np.nanmedian(g[f'{name}_distortion']):.4f} | {pct(band(g[f'ssim_{key(vold)}_{name}']))} "
+                f"| {pct(band(g[f'ssim_{key(vnew)}_{name}']))} |")
+    return "\n".join(lines)
+
+
+def backends_table(df: pd.DataFrame) -> str:
+    v = FULL[1]
+    lines = ["| corpus | backend (to convergence) | converged | iterations (median) | ms per island "
+             "| median energy - 4 | median scale-free distortion | median SSIM to artist (old score) "
+             f"| median SSIM to artist ({v}) | band share ({v}) |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for corpus, g in df.groupby("corpus", sort=False):
+        both = g["ms_conv_seconds"].notna() & g["slim_conv_seconds"].notna()
+        g = g[both]
+        for name, label in (("ms_conv", "Blender Minimum Stretch"), ("slim_conv", "libigl SLIM")):
+            lines.append(
+                f"| {corpus} | {label} | {pct(g[f'{name}_converged'])} | {g[f'{name}_iterations'].median():.0f} "
+                f"| {1000 * g[f'{name}_seconds'].mean():.1f} | {np.nanmedian(g[f'{name}_energy'] - 4):.2e} "
+                f"| {np.nanmedian(g[f'{name}_distortion']):.4f} | {g[f'ssim_{key(FULL[0])}_{name}'].median():.3f} "
+                f"| {g[f'ssim_{key(v)}_{name}'].median():.3f} | {pct(band(g[f'ssim_{key(v)}_{name}']))} |")
+    return "\n".join(lines)
+
+
+def rotate_twin(vname: str) -> str | None:
+    """The orientation-blind variant with the same style and resolution (Horn rotation)."""
+    a, m, st, r = VARIANTS[vname]
+    for n, (a2, m2, st2, r2) in VARIANTS.items():
+        if a2 == "rotate" and st2 == st and r2 == r:
+            return n
+    return None
+
+
+def variants_table(df: pd.DataFrame) -> str:
+    lines = ["| scoring variant | corpus | band share, 10 it. | band share, converged | kept islands (objects) "
+             "| kept (10 it.) reproduced by converged MS or LSCM | kept (converged) reproduced by LSCM "
+             "| kept (converged) reproduced up to rotation | kept: orientation / scale / shape |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    for vname in VARIANTS:
+        k = key(vname)
+        twin = rotate_twin(vname)
+        style = VARIANTS[vname][2]
+        for corpus, g in [*df.groupby("corpus", sort=False), ("all", df)]:
+            s10, sc, sl = g[f"ssim_{k}_ms10"], g[f"ssim_{k}_ms_conv"], g.get(f"ssim_{k}_lscm", pd.Series(np.nan, g.index))
+            kept10, kept = g[band(s10)], g[band(sc)]
+            rep10 = (kept10[f"ssim_{k}_ms_conv"] > HI) | (kept10.get(f"ssim_{k}_lscm", 0) > HI)
+            repc = kept.get(f"ssim_{k}_lscm", pd.Series(np.nan, kept.index)) > HI
+            if twin:
+                t = key(twin)
+                rot = (kept[f"ssim_{t}_ms_conv"] > HI) | (kept[f"ssim_{t}_lscm"] > HI)
+                orient = kept[f"ssim_{t}_ms_conv"] > HI
+                if style == "both":
+                    aff = (kept["affine_silhouette"] + kept["affine_normals"]) / 2 > HI
+                else:
+                    aff = kept[f"affine_{style}"] > HI
+                n = max(len(kept), 1)
+                cls = (f"{100 * orient.sum() / n:.0f}% / {100 * (~orient & aff).sum() / n:.0f}% / "
+                       f"{100 * (~orient & ~aff).sum() / n:.0f}%")
+                rot_s = pct(rot)
+            else:
+                cls, rot_s = "-", "-"
+            lines.append(f"| {vname} | {corpus} | {pct(band(s10))} | {pct(band(sc))} | {len(kept)} "
+                         f"({kept['object_id'].nunique()}) | {pct(rep10)} | {pct(repc)} | {rot_s} | {cls} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--run", action="append", required=True, metavar="CORPUS=RUN",
+                    help="a curation run folder (its split and filter tables), named by corpus")
+    ap.add_argument("--per-corpus", type=int, default=800)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cache", default="runs/fidelity")
+    ap.add_argument("--write", help="docs/curation.md: rewrite the fidelity sections")
+    args = ap.parse_args(argv)
+    runs = {}
+    for item in args.run:
+        name, _, path = item.partition("=")
+        runs[name] = Path(path)
+    t0 = time.perf_counter()
+    df = compute(runs, args.per_corpus, args.jobs, Path(args.cache))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    where = (f"Sample: {', '.join(f'{c} {n}' for c, n in df['corpus'].value_counts(sort=False).items())} islands "
+             f"(filter-kept islands ranked by sha256 of their id). {platform.machine()}, {os.cpu_count()} cores, "
+             f"{args.jobs} workers, load {load:.1f} when the tables were written; times are inside each solver "
+             "call, measured with other work running, so compare them as ratios within a row group.")
+    command = f"python benchmarks/curation_fidelity.py {' '.join(sys.argv[1:]) if argv is None else ' '.join(argv)}"
+    sections = {
+        "fidelity-iterations": ("Minimum Stretch iterations: band share and time", iterations_table(df)),
+        "fidelity-backends": ("Blender's Minimum Stretch against libigl's SLIM, both to convergence", backends_table(df)),
+        "fidelity-variants": ("Scoring variants and what their band holds", variants_table(df)),
+    }
+    from artuv_bench.perfdoc import update_section
+
+    for k, (title, table) in sections.items():
+        body = f"{table}\n\n{where}\n\nCommand: `{command}`."
+        print(f"## {title}\n\n{body}\n")
+        if args.write:
+            update_section(Path(args.write), k, title, body)
+    print(f"({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
