@@ -19,12 +19,9 @@ from urllib.parse import unquote
 
 import numpy as np
 
-from .blender_import import BLENDER_FORMATS, is_blender_format, load_blender
 from .mesh import Mesh, MeshError
 
 FORMATS = {".glb": "glb", ".gltf": "gltf", ".obj": "obj", ".ply": "ply", ".off": "off", ".dae": "dae"}
-
-FORMATS.update(BLENDER_FORMATS)  # .fbx .blend .usd .usda .usdc .usdz .abc .stl: Blender's importers
 
 
 def format_of(path: str | Path) -> str:
@@ -584,6 +581,12 @@ def _gltf_rewrite(doc: dict, path: Path, glb: bool, bin_range: tuple[int, int] |
             if DRACO in ext:
                 draco.append((f"meshes[{mi}].primitives[{pi}]", p, ext[DRACO]))
             compressed = ext[DRACO].get("attributes") if isinstance(ext.get(DRACO), dict) else None
+            read = {"POSITION": attributes.get("POSITION"), "TEXCOORD_0": attributes.get("TEXCOORD_0"),
+                    "indices": p.get("indices")}
+            for name, ai in read.items():
+                if isinstance(ai, int) and 0 <= ai < len(accessors) and "sparse" in accessors[ai]:
+                    raise MeshError("unsupported_feature", f"meshes[{mi}].primitives[{pi}].{name} is a sparse "
+                                                           "accessor: trimesh does not apply sparse substitutions")
             for name in ("POSITION", "TEXCOORD_0"):
                 if name in attributes and not (isinstance(compressed, dict) and name in compressed):
                     a = accessors[_index(attributes[name], len(accessors), f"meshes[{mi}].primitives[{pi}].{name}")]
@@ -906,9 +909,6 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
         raise MeshError("empty_file", "0 bytes")
     if size > max_file_bytes:
         raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
-    if is_blender_format(fmt):  # FBX, .blend, USD, Alembic, STL: Blender's importers, in a child process
-        return load_blender(path, fmt, max_faces=max_faces, max_file_bytes=max_file_bytes,
-                            weld_tolerance=weld_tolerance, clean=clean)
     try:
         text, load_fmt, expect_faces = _precheck(path, fmt, size, max_faces, max_file_bytes)
     except MeshError:

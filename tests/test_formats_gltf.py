@@ -74,7 +74,8 @@ def draco_quad(points=V, faces=F, uv=UV) -> tuple[bytes, dict]:
     """A Draco blob of the quad (order preserved) and the extension's attributes (glTF name -> unique id)."""
     import DracoPy
 
-    blob = DracoPy.encode(points, faces, tex_coord=np.asarray(uv, np.float64), preserve_order=True, quantization_bits=20,
+    blob = DracoPy.encode(points, faces, tex_coord=np.asarray(uv, np.float64), preserve_order=True,
+                          quantization_bits=20,
                           tex_coord_quantization_bits=20)
     mesh = DracoPy.decode(blob)
     ids = {a["attribute_type"]: a["unique_id"] for a in mesh.attributes}
@@ -250,6 +251,24 @@ def test_normalized_integer_uvs_are_read_as_glTF_defines_them(tmp_path):
     path = tmp_path / "quad.glb"
     path.write_bytes(glb(doc, bin_data))
     check_quad(load_object(path, clean=False), atol=1e-4)
+
+
+def test_a_sparse_position_accessor_is_refused(tmp_path):
+    """trimesh reads a sparse accessor's base values and ignores its substitutions: refused, not read wrong."""
+    bin_data = V.tobytes() + UV.tobytes() + F.tobytes() + np.uint32([1]).tobytes() + V[:1].tobytes()
+    doc = scene_doc(
+        buffers=[{"byteLength": len(bin_data)}],
+        bufferViews=[{"buffer": 0, "byteOffset": o, "byteLength": n}
+                     for o, n in [(0, 48), (48, 32), (80, 24), (104, 4), (108, 12)]],
+        accessors=[{"bufferView": 0, "componentType": FLOAT, "type": "VEC3", "count": 4,
+                    "sparse": {"count": 1, "indices": {"bufferView": 3, "componentType": UINT32},
+                               "values": {"bufferView": 4}}},
+                   {"bufferView": 1, "componentType": FLOAT, "type": "VEC2", "count": 4},
+                   {"bufferView": 2, "componentType": UINT32, "type": "SCALAR", "count": 6}],
+        meshes=[{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}])
+    path = tmp_path / "sparse.glb"
+    path.write_bytes(glb(doc, bin_data))
+    assert reason_of(path) == "unsupported_feature"
 
 
 def test_quantized_int16_positions_with_a_dequantizing_node(tmp_path):
@@ -431,7 +450,8 @@ def hostile_dae(case: str, secret: Path) -> bytes:
         "nan_position": dae(dae_geometry(positions="nan 0 0 1 0 0 1 1 0 0 1 0")).encode(),
         "no_scene": good.replace('<scene><instance_visual_scene url="#s"/></scene>', "").encode(),
         "node_cycle": dae(nodes='<node id="a"><instance_node url="#b"/></node>',
-                          extra='<library_nodes><node id="b"><instance_node url="#a"/></node></library_nodes>').encode(),
+                          extra='<library_nodes><node id="b"><instance_node url="#a"/></node>'
+                                '</library_nodes>').encode(),
         "instance_bomb": dae(nodes='<node id="top"><instance_node url="#l8"/></node>',
                              extra=f'<library_nodes>{dae_node("l0")}{nested}</library_nodes>').encode(),
     }[case]
