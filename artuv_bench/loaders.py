@@ -19,9 +19,12 @@ from urllib.parse import unquote
 
 import numpy as np
 
+from .blender_import import BLENDER_FORMATS, is_blender_format, load_blender
 from .mesh import Mesh, MeshError
 
 FORMATS = {".glb": "glb", ".gltf": "gltf", ".obj": "obj", ".ply": "ply", ".off": "off", ".dae": "dae"}
+
+FORMATS.update(BLENDER_FORMATS)  # .fbx .blend .usd .usda .usdc .usdz .abc .stl: Blender's importers
 
 
 def format_of(path: str | Path) -> str:
@@ -909,6 +912,9 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
         raise MeshError("empty_file", "0 bytes")
     if size > max_file_bytes:
         raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
+    if is_blender_format(fmt):  # FBX, .blend, USD, Alembic, STL: Blender's importers, in a child process
+        return load_blender(path, fmt, max_faces=max_faces, max_file_bytes=max_file_bytes,
+                            weld_tolerance=weld_tolerance, clean=clean)
     try:
         text, load_fmt, expect_faces = _precheck(path, fmt, size, max_faces, max_file_bytes)
     except MeshError:
