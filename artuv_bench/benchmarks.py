@@ -126,6 +126,21 @@ def artuv_test_objects(n: int = 100) -> set[str]:
     return {r["sha256"] for r in artuv_split(_artist_rows(), n)}
 
 
+#: benchmarks with a held-out test split of artist objects, by name
+TEST_SPLITS = {"artuv": artuv_test_objects}
+
+
+def excluded_objects(names) -> dict[str, str]:
+    """``sha256 -> benchmark name`` of the test objects of the named benchmarks (curation leaves them out)."""
+    out: dict[str, str] = {}
+    for name in names:
+        if name not in TEST_SPLITS:
+            raise ValueError(f"unknown benchmark {name!r} in ingest.exclude_benchmarks; choose from {sorted(TEST_SPLITS)}")
+        for sha in TEST_SPLITS[name]():
+            out.setdefault(sha, name)
+    return out
+
+
 def custom(folder: str | Path, protocol: str = "full", name: str = "custom") -> Benchmark:
     from .curate.ingest import sha256_file
     from .loaders import FORMATS

@@ -16,6 +16,7 @@ DEFAULTS: dict = {
         "max_faces": 2_000_000,
         "max_file_bytes": 512 * 1024 * 1024,
         "weld_tolerance": 0.0,
+        "exclude_benchmarks": ["artuv"],
     },
     "split": {"weld_tolerance": 0.0, "uv_tolerance": 1e-6},
     "filter": {

@@ -183,3 +183,27 @@ def test_validate_names_the_kind_of_difference_and_whether_lscm_reproduces_it():
     rows = {r["object_id"]: r for r in Validate().process({"split": split, "unwrap": unwrap, "select": select}, cfg).rows}
     assert rows["turned"]["reproduced_by_lscm"] and rows["turned"]["ssim_lscm"] > 0.95
     assert all(r["status"] == "ok" for r in rows.values())
+
+
+def test_benchmark_test_objects_never_enter_the_curation(data, tmp_path):
+    import shutil
+
+    from artuv_bench.benchmarks import artuv, excluded_objects
+    from artuv_bench.curate.runner import curate
+
+    test_mesh = artuv().meshes[0]
+    other = next(r for r in __import__("artuv_bench.benchmarks", fromlist=["x"])._artist_rows()
+                 if r["sha256"] not in excluded_objects(["artuv"]))
+    src = tmp_path / "src"
+    src.mkdir()
+    shutil.copy(data / test_mesh.file, src / "renamed_test_object.glb")   # a renamed copy is still caught
+    shutil.copy(data / other["file"], src / "other.glb")
+    out = tmp_path / "run"
+    curate(src, out, load_config(overrides={"unwrap": {"iterations": 10, "tolerance": 0.0}}), progress=False)
+    import pandas as pd
+    ing = pd.read_parquet(out / "ingest").set_index("object_id")
+    assert ing.loc["renamed_test_object.glb", "reason"] == "benchmark_test_object"
+    assert ing.loc["renamed_test_object.glb", "status"] == "dropped"
+    assert ing.loc["other.glb", "status"] == "ok"
+    with pytest.raises(ValueError, match="unknown benchmark"):
+        excluded_objects(["nope"])

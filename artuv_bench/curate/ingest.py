@@ -23,7 +23,7 @@ SOURCE_SCHEMA = pa.schema([
 ])
 
 #: reasons that mean "the input is broken" (error) rather than "not usable here" (dropped)
-DROP_REASONS = {"no_uv", "too_many_faces", "file_too_large", "unsupported_format", "companion_file"}
+DROP_REASONS = {"no_uv", "too_many_faces", "file_too_large", "unsupported_format", "benchmark_test_object", "companion_file"}
 
 
 def _unreadable(rec: dict) -> MeshError:
@@ -67,6 +67,8 @@ class Ingest(Stage):
         c = cfg["ingest"]
         rows = []
         loadable = set(FORMATS.values())
+        from ..benchmarks import excluded_objects
+        excluded = excluded_objects(c["exclude_benchmarks"])
         for rec in inputs["sources"].to_dict("records"):
             row = {k: rec[k] for k in ("object_id", "source", "path", "format", "license", "sha256_expected")}
             row.update(sha256="", sha256_verified=False, n_primitives=0, n_uv_primitives=0, n_vertices=0,
@@ -84,6 +86,9 @@ class Ingest(Stage):
                     if row["sha256"] != rec["sha256_expected"].lower():
                         raise MeshError("sha256_mismatch", f"expected {rec['sha256_expected']}, file has {row['sha256']}")
                     row["sha256_verified"] = True
+                if row["sha256"] in excluded:
+                    raise MeshError("benchmark_test_object", f"a test object of the {excluded[row['sha256']]} "
+                                    "benchmark: never curated into training data (ingest.exclude_benchmarks)")
                 if rec["format"] not in loadable:
                     raise _unreadable(rec)
                 prims = load_object(rec["path"], rec["format"], max_faces=c["max_faces"],
