@@ -14,7 +14,7 @@ Python FBX reader ask for an absurd allocation.  So ``bpy`` never imports a file
 process: a child process (``python -m artuv_bench.blender_import --serve``) does, one file at a time,
 and is reused for the next file of the same folder.  In the child:
 
-- ``RLIMIT_AS`` caps its memory (:data:`IMPORT_MEMORY_MB`; Blender itself needs about 1.5 GiB of
+- ``RLIMIT_AS`` caps its memory (:data:`IMPORT_MEMORY_MB`; Blender itself needs about 1.8 GiB of
   address space to start);
 - where the kernel has Landlock, reads are confined to the file's folder, Python's and Blender's
   installation, system libraries and ``/proc /sys /dev``, writes to its own temp folder, TCP is
@@ -68,7 +68,7 @@ BLENDER_FORMATS = {".fbx": "fbx", ".blend": "blend", ".usd": "usd", ".usda": "us
                    ".usdz": "usdz", ".abc": "abc", ".stl": "stl"}
 #: seconds one import may take in the child before it is killed (reason ``import_error``)
 IMPORT_TIMEOUT_S = 300.0
-#: address-space limit of the child, MiB (Blender needs about 1.5 GiB to start; 0: no limit)
+#: address-space limit of the child, MiB (Blender peaks near 1.8 GiB; with 1 GiB it does not start; 0: none)
 IMPORT_MEMORY_MB = 6144
 #: seconds the child may take to start (import bpy, reset the scene)
 START_TIMEOUT_S = 120.0
