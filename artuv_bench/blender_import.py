@@ -243,7 +243,8 @@ def load_blender(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     wall = time.perf_counter() - t_wall
     for p in prims:
         p.info.update(import_seconds=float(result["import_seconds"]), import_wall_seconds=wall,
-                      importer=result["importer"], missing_libraries=len(result.get("missing_libraries", ())))
+                      importer=result["importer"], missing_libraries=len(result.get("missing_libraries", ())),
+                      import_confined=result.get("contained", ""))
     return prims
 
 
@@ -403,12 +404,19 @@ def _confine(folder: Path, tmp: Path) -> str:
     Returns the mechanism (``landlock`` or ``none: why``).  The syscalls and structures are
     :mod:`artuv_bench.sandbox`'s; the rules differ (the sandbox handles writes only).
     """
+    from . import sandbox as sb
+
+    try:
+        return _landlock_reads(sb, folder, tmp)
+    except AttributeError as exc:  # sandbox.py's internals changed: say so rather than fail every import
+        return f"none: {exc}"
+
+
+def _landlock_reads(sb, folder: Path, tmp: Path) -> str:
     import ctypes
     import platform
     import site
     import sysconfig
-
-    from . import sandbox as sb
 
     abi = sb.landlock_abi()
     if abi <= 0 or os.environ.get("ARTUV_BENCH_SANDBOX", "").strip().lower() == "off":

@@ -101,6 +101,8 @@ def test_exported_grid_loads_with_its_faces_and_uvs(exported, fmt):
     assert all(p.FUV is p.F for p in prims if p.has_uv)  # UVs per vertex, as the trimesh formats give them
     info = prims[0].info
     assert info["import_seconds"] > 0 and info["import_wall_seconds"] >= info["import_seconds"]
+    if landlock_abi() and os.environ.get("ARTUV_BENCH_SANDBOX") != "off":
+        assert info["import_confined"] == "landlock"  # reads confined to the file's folder
     if fmt == "stl":  # STL has no texture coordinates: ingest drops it as no_uv
         assert not any(p.has_uv for p in prims)
         assert sorted(c[:3] for t in corners(prims) for c in t) == sorted(c[:3] for t in EXPECTED for c in t)
