@@ -84,7 +84,7 @@ def test_bad_inputs_get_rows_with_reasons_and_the_run_goes_on(reference, corpus)
     good = ingest[~ingest.index.str.startswith("bad/") & (ingest.reason != "companion_file")]
     assert (good["status"] == "ok").all() and len(good) == 6
     assert set(good["format"]) == {"glb", "ply", "obj", "gltf"}
-    assert (ingest.import_seconds == 0).all()  # no format read through Blender here
+    assert "import_seconds" not in ingest  # Blender import times live in ingest/_timings/
     assert summary["ingest"]["status"] == {"ok": 6, "error": 6, "dropped": 1 + len(companions)}
     assert sum(summary["ingest"]["reasons"].values()) == len(BAD) + len(companions)
     # every good object reached the dataset tables; islands are accounted for at every stage

@@ -256,12 +256,15 @@ def test_ingest_records_import_seconds_and_every_file_of_the_folder(exported, tm
     recs = discover(folder)
     assert [r.object_id for r in recs] == sorted(p.name for p in folder.iterdir())
     sources = pd.DataFrame([r.as_row() for r in recs])
-    rows = {r["object_id"]: r for r in Ingest().process({"sources": sources}, cfg).rows}
+    res = Ingest().process({"sources": sources}, cfg)
+    rows = {r["object_id"]: r for r in res.rows}
+    timings = {t["row_id"]: t for t in res.timings}
     assert len(rows) == len(recs)
     fbx = rows["grid.fbx"]
     assert fbx["status"] == "ok" and fbx["format"] == "fbx" and fbx["n_faces"] == 4 and fbx["has_uv"]
-    assert fbx["import_seconds"] > 0
-    assert rows["strip.gltf"]["status"] == "ok" and rows["strip.gltf"]["import_seconds"] == 0.0
+    assert "import_seconds" not in fbx  # a time: in the timing sidecar, so tables stay byte-identical
+    assert timings["grid.fbx"]["call_seconds"] > 0 and timings["grid.fbx"]["seconds"] >= timings["grid.fbx"]["call_seconds"]
+    assert rows["strip.gltf"]["status"] == "ok" and "strip.gltf" not in timings
     buffers = [k for k in rows if k.startswith("gltf_buffer")]
     assert buffers and all(rows[k]["reason"] == "companion_file" and "strip.gltf" in rows[k]["error"]
                            for k in buffers)

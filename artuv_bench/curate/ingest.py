@@ -3,13 +3,16 @@
 Every record gets a row, also the files no loader reads (a folder source lists every file):
 ``companion_file`` for a file a model of the folder refers to (a glTF's ``.bin``, an OBJ's
 ``.mtl``, a texture), ``unsupported_format`` for the rest; both are dropped, with their hash.
-``import_seconds`` is the time inside Blender's importer for the formats read through it
-(:mod:`artuv_bench.blender_import`), 0 for the others.
+The time inside Blender's importer for the formats read through it
+(:mod:`artuv_bench.blender_import`) is in the timing sidecar (``ingest/_timings/``,
+``call_seconds``; none for the others), not in the table, so tables stay byte-identical
+across runs.
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import time
 
 import pyarrow as pa
 
@@ -49,7 +52,7 @@ def sha256_file(path: str, chunk: int = 1 << 20) -> str:
 
 class Ingest(Stage):
     name = "ingest"
-    version = "2"
+    version = "3"
     inputs = ("sources",)
     key = "object_id"
     schema = pa.schema([
@@ -59,21 +62,20 @@ class Ingest(Stage):
         ("n_primitives", pa.int32()), ("n_uv_primitives", pa.int32()),
         ("n_vertices", pa.int64()), ("n_faces", pa.int64()), ("has_uv", pa.bool_()),
         ("removed_degenerate_faces", pa.int64()), ("removed_duplicate_faces", pa.int64()),
-        ("import_seconds", pa.float64()),
         *STATUS_FIELDS,
     ])
 
     def process(self, inputs, cfg):
         c = cfg["ingest"]
-        rows = []
+        rows, timings = [], []
         loadable = set(FORMATS.values())
         from ..benchmarks import excluded_objects
         excluded = excluded_objects(c["exclude_benchmarks"])
         for rec in inputs["sources"].to_dict("records"):
+            t0 = time.perf_counter()
             row = {k: rec[k] for k in ("object_id", "source", "path", "format", "license", "sha256_expected")}
             row.update(sha256="", sha256_verified=False, n_primitives=0, n_uv_primitives=0, n_vertices=0,
-                       n_faces=0, has_uv=False, removed_degenerate_faces=0, removed_duplicate_faces=0,
-                       import_seconds=0.0)
+                       n_faces=0, has_uv=False, removed_degenerate_faces=0, removed_duplicate_faces=0)
             rows.append(row)
             try:
                 if not rec["path"]:
@@ -102,7 +104,10 @@ class Ingest(Stage):
                 n_vertices=sum(len(p.V) for p in prims), n_faces=sum(len(p.F) for p in prims),
                 has_uv=bool(uv_prims),
                 removed_degenerate_faces=sum(p.info.get("removed_degenerate_faces", 0) for p in prims),
-                removed_duplicate_faces=sum(p.info.get("removed_duplicate_faces", 0) for p in prims),
-                import_seconds=float(max((p.info.get("import_seconds", 0.0) for p in prims), default=0.0)))
+                removed_duplicate_faces=sum(p.info.get("removed_duplicate_faces", 0) for p in prims))
+            if any("import_seconds" in p.info for p in prims):
+                timings.append({"row_id": rec["object_id"], "seconds": time.perf_counter() - t0,
+                                "call_seconds": float(max(p.info["import_seconds"] for p in prims
+                                                          if "import_seconds" in p.info))})
             row.update(status("" if uv_prims else "no_uv", "" if uv_prims else "no primitive has texture coordinates"))
-        return StageResult(rows)
+        return StageResult(rows, timings)
