@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from artuv_bench.loaders import load_object
+from artuv_bench.loaders import format_of, load_object
 from artuv_bench.mesh import MeshError
 from artuv_bench.shapes import bent_strip, cylinder_three_islands
 from artuv_bench.writers import save, to_trimesh
@@ -58,6 +58,10 @@ def test_limits_are_enforced_before_parsing(tmp_path):
     with pytest.raises(MeshError, match="too_many_faces"):
         load_object(path, max_faces=10)
     with pytest.raises(MeshError, match="unsupported_format"):
+        load_object(tmp_path / "x.xyz")  # no loader reads the suffix: refused before the file is looked for
+    # FBX is a known format now (read through Blender): a missing one is a missing file, not unsupported
+    assert format_of("x.fbx") == "fbx"
+    with pytest.raises(MeshError, match="missing_file"):
         load_object(tmp_path / "x.fbx")
     with pytest.raises(MeshError, match="missing_file"):
         load_object(tmp_path / "nope.glb")
