@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from artuv_bench.benchmarks import load_mesh
-from artuv_bench.loaders import load_object
+from artuv_bench.loaders import FORMATS, load_object
 from artuv_bench.mesh import MeshError
 from artuv_bench.shapes import bent_strip
 from artuv_bench.writers import save
@@ -159,7 +159,18 @@ def test_a_curation_run_over_the_corpus_gives_each_file_its_reason(corpus, tmp_p
                       {"run": {"shard_size": 16}, "score": {"resolution": 64}, "ingest": LIMITS})
     summary = runner.curate(root, tmp_path / "out", cfg, jobs=1, progress=False)
     ingest = pd.read_parquet(tmp_path / "out" / "ingest")
-    assert sorted(ingest.object_id) == sorted([c.path for c in cases] + [GOOD])  # exactly one row each
+    # the folder source lists every file: the corpus's non-model files get rows too, dropped with why
+    models = ingest[ingest.format.isin(set(FORMATS.values()))]
+    assert sorted(models.object_id) == sorted([c.path for c in cases] + [GOOD])  # exactly one row each
+    others = ingest[~ingest.object_id.isin(models.object_id)].set_index("object_id")
+    assert sorted(others.index) == ["gltf/buffer.bin", "gltf/passwd", "gltf/secret.png", "gltf/small.bin"]
+    assert (others.status == "dropped").all()
+    # the buffers the glTF cases name are their companions; the decoys named like the escape targets
+    # (../../etc/passwd, ../secret.png) are not: an escaping URI never resolves to a file of the folder
+    assert others.reason.to_dict() == {"gltf/buffer.bin": "companion_file", "gltf/small.bin": "companion_file",
+                                       "gltf/passwd": "unsupported_format", "gltf/secret.png": "unsupported_format"}
+    assert "external_too_short.gltf" in others.loc["gltf/small.bin", "error"]
+    assert (others.sha256.str.len() == 64).all()  # hashed like any other row
     ingest = ingest.set_index("object_id")
     filt = pd.read_parquet(tmp_path / "out" / "filter")
     for c in cases:
