@@ -207,3 +207,35 @@ def test_benchmark_test_objects_never_enter_the_curation(data, tmp_path):
     assert ing.loc["other.glb", "status"] == "ok"
     with pytest.raises(ValueError, match="unknown benchmark"):
         excluded_objects(["nope"])
+
+
+def test_dataset_card_reports_yield_per_source_procedure_and_what_the_band_holds(tmp_path):
+    import json
+
+    from artuv_bench.curate.card import write_card
+    from artuv_bench.curate.runner import curate
+    from artuv_bench.embedded import write_embedded
+
+    src = tmp_path / "src"
+    write_embedded(src / "first")
+    write_embedded(src / "second")        # the same objects again, as a second source folder
+    cfg = load_config(overrides={"unwrap": {"iterations": 40, "tolerance": 1e-5}})
+    out = tmp_path / "run"
+    summary = curate(src, out, cfg, progress=False)
+    card = write_card(out, summary, cfg, str(src))
+    ys = {y["source"]: y for y in card["yields_by_source"]}
+    assert set(ys) == {"first", "second"}
+    strip = lambda y: {k: v for k, v in y.items() if k != "source"}  # noqa: E731
+    assert strip(ys["first"]) == strip(ys["second"])                  # the same content, the same yield
+    assert sum(y["kept"] for y in ys.values()) == card["final"]["islands"] > 0
+    assert sum(y["objects"] for y in ys.values()) == summary["ingest"]["rows"]
+    va = card["validation"]
+    assert va["islands"] == card["final"]["islands"]
+    assert sum(va["difference"].values()) == va["islands"]
+    assert card["procedure"]["score"]["alignment"] == cfg["score"]["alignment"]
+    uw = card["unwrap"]
+    assert uw["converged"] + uw["not_converged"] <= uw["islands"] and sum(uw["iterations_counts"].values()) == uw["islands"]
+    md = (out / "dataset_card.md").read_text()
+    for heading in ("## Procedure", "## Yield per source", "## What the band holds"):
+        assert heading in md
+    assert json.loads((out / "dataset_card.json").read_text())["yields_by_source"] == card["yields_by_source"]
