@@ -1,14 +1,16 @@
 """Curation on real artist meshes from the data root (../shared/data; skipped when absent)."""
 import csv
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from artuv_bench.benchmarks import artuv_test_objects
 from artuv_bench.curate import runner
 from artuv_bench.curate.score import Score
 from artuv_bench.islands import split_islands
-from artuv_bench.loaders import load_object
+from artuv_bench.loaders import FORMATS, load_object
 
 pytestmark = pytest.mark.integration
 
@@ -51,21 +53,54 @@ def corpus(data, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def curated(corpus, data, cfg, tmp_path_factory):
+def fast_cfg():
+    """The pipeline with Minimum Stretch at a fixed 10 iterations (the default before it ran to convergence).
+
+    Converged unwrapping (640-iteration budget, tolerance 1e-5) made the two curations below take
+    ~75 s and ~80 s instead of ~15 s and ~10 s on two loaded cores (and dropped ~95 islands as
+    unwrap_not_converged); these tests check the stages' plumbing on real files, not the solver's
+    convergence (tests/test_convergence_scoring.py does that).
+    """
+    from artuv_bench.config import PIPELINES, load_config
+    return load_config(PIPELINES / "artuv200k.toml", {"unwrap": {"iterations": 10, "tolerance": 0}})
+
+
+@pytest.fixture(scope="module")
+def curated(corpus, data, fast_cfg, tmp_path_factory):
     root, _ = corpus
     out = tmp_path_factory.mktemp("curated")
-    summary = runner.curate(root, out, cfg, jobs=2, manifest=data / "MANIFEST.csv", progress=False)
+    summary = runner.curate(root, out, fast_cfg, jobs=2, manifest=data / "MANIFEST.csv", progress=False)
     return out, summary
 
 
 def test_real_corpus_end_to_end(curated, corpus, data):
     out, summary = curated
     _, rows = corpus
-    ingest = pd.read_parquet(out / "ingest")
-    assert len(ingest) == len(rows) and (ingest.status == "ok").all()
-    assert ingest.sha256_verified.all()  # every file checked against the manifest's sha256
-    assert set(ingest.format) == {"glb", "gltf", "obj"}
+    everything = pd.read_parquet(out / "ingest")
+    assert everything.sha256_verified.all()  # every file (models and the rest) checked against the manifest's sha256
+    assert everything.object_id.is_unique
+    # one row per model file; the artuv benchmark's test objects among them are dropped, the rest load
+    models = everything[everything.format.isin(set(FORMATS.values()))]
+    assert len(models) == len(rows) and set(models.format) == {"glb", "gltf", "obj"}
+    test_objects = {f.split("/")[-1] for f, r in rows.items() if r["sha256"] in artuv_test_objects()}
+    assert test_objects  # the corpus holds some (checkmark.glb, painting_frame_10.glb), so the rule is exercised
+    held_out = models[models.reason == "benchmark_test_object"]
+    assert set(held_out.object_id.str.split("/").str[-1]) == test_objects
+    assert (held_out.status == "dropped").all() and held_out.sha256.isin(artuv_test_objects()).all()
+    ingest = models[~models.object_id.isin(held_out.object_id)]
+    assert (ingest.status == "ok").all()
+    # the linked folders' other files (READMEs, .mtl, .bin) each get a row, dropped with why
+    with open(data / "MANIFEST.csv", newline="") as fh:
+        role_of = {r["file"]: r["role"] for r in csv.DictReader(fh)}
+    others = everything[~everything.object_id.isin(models.object_id)]
+    assert len(others) >= 5
+    for obj in others.itertuples():
+        role = role_of[Path(obj.path).resolve().relative_to(data.resolve()).as_posix()]
+        assert obj.status == "dropped", obj.object_id
+        assert obj.reason == ("unsupported_format" if role == "doc" else "companion_file"), (obj.object_id, role)
+    assert {"unsupported_format", "companion_file"} == set(others.reason)
     split = pd.read_parquet(out / "split")
+    assert set(split.object_id) == set(ingest.object_id)  # nothing dropped at ingest goes further
     islands = split[split.island >= 0].groupby("object_id").size()
     by_name = {f.split("/")[-1]: r for f, r in rows.items()}
     checked = 0
@@ -75,7 +110,7 @@ def test_real_corpus_end_to_end(curated, corpus, data):
             assert islands[obj.object_id] == expected, obj.object_id
             checked += 1
     assert checked >= len(ingest) - 3
-    for stage in ("filter", "unwrap", "score", "select"):
+    for stage in ("filter", "unwrap", "score", "select", "validate"):
         assert summary[stage]["status"].get("error", 0) == 0, summary[stage]
     filt = pd.read_parquet(out / "filter")
     assert len(filt) == (split.island >= 0).sum()
@@ -87,7 +122,7 @@ def test_real_corpus_end_to_end(curated, corpus, data):
     assert (data_.n_vertices < 500).all() and (data_.n_vertices >= 5).all()
 
 
-def test_real_corpus_resumes_after_an_interruption(curated, corpus, data, cfg, tmp_path, monkeypatch):
+def test_real_corpus_resumes_after_an_interruption(curated, corpus, data, fast_cfg, tmp_path, monkeypatch):
     root, _ = corpus
     out = tmp_path / "again"
     real = Score.process
@@ -101,11 +136,11 @@ def test_real_corpus_resumes_after_an_interruption(curated, corpus, data, cfg, t
 
     monkeypatch.setattr(Score, "process", dying)
     with pytest.raises(KeyboardInterrupt):
-        runner.curate(root, out, cfg, jobs=1, manifest=data / "MANIFEST.csv", progress=False)
+        runner.curate(root, out, fast_cfg, jobs=1, manifest=data / "MANIFEST.csv", progress=False)
     monkeypatch.setattr(Score, "process", real)
-    runner.curate(root, out, cfg, jobs=1, manifest=data / "MANIFEST.csv", progress=False)
+    runner.curate(root, out, fast_cfg, jobs=1, manifest=data / "MANIFEST.csv", progress=False)
     ref = curated[0]
-    for stage in ("ingest", "split", "filter", "unwrap", "score", "select", "dataset"):
+    for stage in ("ingest", "split", "filter", "unwrap", "score", "select", "validate", "dataset"):
         a, b = pd.read_parquet(out / stage), pd.read_parquet(ref / stage)
         key = "object_id" if stage == "ingest" else "island_id"
         assert a[key].is_unique and len(a) == len(b)
