@@ -232,7 +232,7 @@ def test_a_read_only_output_folder_is_refused_before_anything_changes(corpus, to
 def test_permission_denied_in_a_stage_folder_mid_run(corpus, toml, reference, tmp_path, monkeypatch, capsys):
     out = tmp_path / "denied"
     shutil.copytree(reference, out)
-    for stage in ("score", "select", "dataset"):  # these stages still to do
+    for stage in ("score", "select", "validate", "dataset"):  # these stages still to do
         shutil.rmtree(out / stage)
     real = tempfile.mkstemp
 
@@ -250,6 +250,7 @@ def test_permission_denied_in_a_stage_folder_mid_run(corpus, toml, reference, tm
     assert main(args) == 0
     capsys.readouterr()
     assert shards_run(out)["unwrap"] == 0 and shards_run(out)["score"] == N_OBJECTS
+    assert shards_run(out)["validate"] == N_OBJECTS
     assert_same_tables(out, reference)
 
 
