@@ -34,7 +34,8 @@ def run(source: Path, manifest: Path | None, jobs: int, cfg: dict, out: Path) ->
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", default=os.environ.get("ARTUV_BENCH_DATA", str(ROOT.parent / "shared" / "data")))
-    ap.add_argument("--limit", type=int, default=0, help="only the first N objects (0: all)")
+    ap.add_argument("--limit", type=int, default=0,
+                    help="only the first N model files (0: all); a glTF's or OBJ's folder comes with it")
     ap.add_argument("--write", default=str(ROOT / "docs" / "performance.md"))
     args = ap.parse_args()
     data = Path(args.data)
@@ -43,9 +44,13 @@ def main() -> int:
     cfg = load_config(PIPELINES / "artuv200k.toml")
     tmp = Path(tempfile.mkdtemp(prefix="artuv-bench-"))
     if args.limit:
+        from artuv_bench.loaders import FORMATS
         from artuv_bench.sources import discover
         sub = tmp / "subset"
-        for rec in discover(source)[: args.limit]:
+        # the folder source lists every file (buffers, materials, READMEs too): count model files only
+        loadable = set(FORMATS.values())
+        models = [rec for rec in discover(source) if rec.format in loadable]
+        for rec in models[: args.limit]:
             dst = sub / rec.object_id
             dst.parent.mkdir(parents=True, exist_ok=True)
             dst.symlink_to(Path(rec.path).parent if rec.format in ("gltf", "obj") else Path(rec.path),
@@ -58,8 +63,11 @@ def main() -> int:
     stages = list(s1)
     cpu_total = sum(s1[s]["seconds"] for s in stages)
     u = s1["unwrap"]
+    ing = s1["ingest"]
+    others = sum(ing["reasons"].get(r, 0) for r in ("companion_file", "unsupported_format"))
     lines = [
-        f"Corpus: `{source}` ({s1['ingest']['rows']} objects, {s1['split']['rows']} split rows, "
+        f"Corpus: `{source}` ({ing['rows'] - others} model files and {others} other files, "
+        f"{ing['objects_ok']} objects ingested, {s1['split']['rows']} split rows, "
         f"{u['rows']} islands unwrapped, {s1['select']['status'].get('ok', 0)} kept).",
         "",
         "| stage | rows | seconds (1 job, CPU in stage) | rows / s |",
