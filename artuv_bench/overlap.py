@@ -224,11 +224,14 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray):
 # ---------------------------------------------------------------- overlapping pairs
 
 def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
-                      group: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      group: np.ndarray | None = None,
+                      need: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs ``(i, j)``, ``i < j``, of UV triangles overlapping with positive area, and the areas.
 
     With ``group : (m,) int`` only pairs from different groups are returned
-    (overlap between islands); without it, every pair (overlap inside a chart).
+    (overlap between islands); without it, every pair (overlap inside a chart).  With
+    ``need : (m,) bool`` only pairs with at least one needed triangle are measured (the
+    islands a caller asks about, against everything else).
     Degenerate triangles (zero UV area) take part in no pair, nor do triangles with
     non-finite UVs.  Pairs come sorted by ``(i, j)``; the areas are shapely's.
     """
@@ -248,6 +251,7 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
         return empty, empty, np.zeros(0)
     sign = np.sign(signed[live] if signed.dtype == np.float64 else signed_areas_2d(UV, FL))  # windings
     g = None if group is None else np.asarray(group)[live]
+    nd = None if need is None else np.asarray(need, dtype=bool)[live]
     x0 = np.minimum(np.minimum(X[:, 0], X[:, 1]), X[:, 2])
     x1 = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2])
     y0 = np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
@@ -259,6 +263,9 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
     for a, b in _box_pairs(x0, y0, x1, y1):
         if g is not None:
             k = g[a] != g[b]
+            a, b = a[k], b[k]
+        if nd is not None:
+            k = nd[a] | nd[b]
             a, b = a[k], b[k]
         k = ~_topology_disjoint(UV, cols, sign, a, b)  # most candidates only touch along an edge/vertex
         a, b = a[k], b[k]

@@ -96,3 +96,16 @@ def test_whole_objects_with_overlapping_islands_are_dropped_when_asked(cfg):
     assert {k: r["reason"] for k, r in out.items()} == {
         ("overlapping", 0, 0): "object_overlap", ("overlapping", 0, 1): "object_overlap",
         ("overlapping", 1, 0): "object_overlap", ("clean", 0, 0): ""}
+
+
+def test_cross_overlap_is_measured_for_candidate_islands_against_every_island(cfg):
+    # a candidate sheet, and a one-triangle fragment lying on it: the sheet's overlap with the
+    # fragment counts; the fragment itself (dropped anyway) is not measured (-1)
+    P, F = grid(4)
+    tiny = Island(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]), np.array([[0, 1, 2]]),
+                  np.array([[0.1, 0.1], [0.5, 0.1], [0.1, 0.5]]), np.arange(1))
+    got = run_filter([sheet(), tiny, tiny], cfg)
+    assert got[0]["status"] == "ok" and got[0]["cross_overlap_islands"] == 2
+    assert np.isclose(got[0]["cross_overlap_area"], 2 * 0.08)
+    assert [got[k]["reason"] for k in (1, 2)] == ["fragment", "fragment"]
+    assert [got[k]["cross_overlap_islands"] for k in (1, 2)] == [-1, -1]
