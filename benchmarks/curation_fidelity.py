@@ -66,31 +66,16 @@ def key(v: str) -> str:
     return hashlib.sha1(v.encode()).hexdigest()[:8]
 
 
-def sample(run: Path, n: int) -> pd.DataFrame:
-    from artuv_bench.store import read_part  # noqa: F401  (the run's parts are plain Parquet)
-
+def sample(run: Path, n: int, prefix: str = "") -> pd.DataFrame:
+    """``n`` filter-kept islands of a run (of the objects whose id starts with ``prefix``)."""
     parts = sorted((run / "split").glob("part-*.parquet"))
     split = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
     filt = pd.concat([pd.read_parquet(p, columns=["island_id", "status"])
                       for p in sorted((run / "filter").glob("part-*.parquet"))], ignore_index=True)
-    kept = split[split["island_id"].isin(set(filt.loc[filt["status"] == "ok", "island_id"]))].copy()
+    kept = split[split["island_id"].isin(set(filt.loc[filt["status"] == "ok", "island_id"]))
+                 & split["object_id"].str.startswith(prefix)].copy()
     kept["rank"] = [hashlib.sha256(i.encode()).hexdigest() for i in kept["island_id"]]
     return kept.sort_values("rank").head(n).reset_index(drop=True)
-
-
-def lscm(V, F):
-    import igl
-
-    F64 = np.ascontiguousarray(F, dtype=np.int64)
-    bnd = igl.boundary_loop(F64)
-    P = V[bnd]
-    d = ((P[:, None] - P[None]) ** 2).sum(-1)
-    i, j = np.unravel_index(np.argmax(d), d.shape)
-    t0 = time.perf_counter()
-    res = igl.lscm(np.ascontiguousarray(V), F64, np.array([bnd[i], bnd[j]], dtype=np.int64),
-                   np.array([[0.0, 0.0], [1.0, 0.0]]))
-    uv = np.asarray(res[0] if isinstance(res, tuple) else res, dtype=np.float64)
-    return uv, time.perf_counter() - t0
 
 
 def distortion_sf(V, F, uv) -> float:
@@ -103,29 +88,11 @@ def distortion_sf(V, F, uv) -> float:
     return float(distortion_scale_free(s1, s2, triangle_areas_3d(V, F), valid))
 
 
-def affine_ssim(V, F, uv_artist, uv, style, resolution) -> float:
-    """SSIM after the least-squares affine map of ``uv`` onto the artist UV (shape up to any linear map)."""
-    from artuv_bench.align import normalise
-    from artuv_bench.curate.score import structural_similarity
-    from artuv_bench.render import frame, render_uv
-
-    X = np.c_[uv, np.ones(len(uv))]
-    A, *_ = np.linalg.lstsq(X, uv_artist, rcond=None)
-    P, Q = normalise(uv_artist), None
-    mapped = X @ A
-    Q = (mapped - uv_artist.mean(axis=0)) / np.sqrt(((uv_artist - uv_artist.mean(axis=0)) ** 2).sum(1).mean())
-    origin, scale = frame(P, Q, resolution=resolution, margin_px=4)
-    vals = []
-    for st in (("silhouette", "normals") if style == "both" else (style,)):
-        a, b = render_uv(np.stack([P, Q]), F, resolution, style=st, V=V, origin=origin, scale=scale)
-        vals.append(structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None))
-    return float(np.mean(vals))
-
-
 def island_row(r: dict) -> dict:
     from artuv_bench.curate.score import ssim_score
     from artuv_bench.curate.split import island_arrays
     from artuv_bench.unwrap import NotConverged, UnwrapError, sd_energy, unwrap_chart
+    from artuv_bench.unwrap.lscm import lscm
 
     V, F, uv_art = island_arrays(r)
     out = {"island_id": r["island_id"], "object_id": r["object_id"], "corpus": r["corpus"],
@@ -148,7 +115,7 @@ def island_row(r: dict) -> dict:
                     f"{name}_converged": ok, f"{name}_energy": res.energy,
                     f"{name}_distortion": distortion_sf(V, F, res.uv)})
     try:
-        layouts["lscm"], out["lscm_seconds"] = lscm(V, F)
+        layouts["lscm"], out["lscm_seconds"] = lscm(V, F)  # artuv_bench.unwrap.lscm
         out["lscm_energy"], out["lscm_distortion"] = sd_energy(V, F, layouts["lscm"]), distortion_sf(V, F, layouts["lscm"])
     except Exception as exc:  # noqa: BLE001 - a failed LSCM is a result
         out["lscm_error"] = type(exc).__name__
@@ -163,7 +130,8 @@ def island_row(r: dict) -> dict:
                     out["rotation_deg"], out["reflected"] = s["rotation_deg"], s["reflected"]
     if "ms_conv" in layouts:
         for style in ("silhouette", "normals"):
-            out[f"affine_{style}"] = affine_ssim(V, F, uv_art, layouts["ms_conv"], style, 256)
+            out[f"affine_{style}"] = ssim_score(V, F, uv_art, layouts["ms_conv"], resolution=256, style=style,
+                                                alignment="affine")["ssim"]
     return out
 
 
@@ -173,17 +141,17 @@ def _chunk(rows: list[dict]) -> list[dict]:
     return [island_row(r) for r in rows]
 
 
-def compute(runs: dict[str, Path], per_corpus: int, jobs: int, cache: Path) -> pd.DataFrame:
+def compute(runs: dict[str, tuple[Path, str]], per_corpus: int, jobs: int, cache: Path) -> pd.DataFrame:
     from joblib import Parallel, delayed
 
     cache.mkdir(parents=True, exist_ok=True)
     frames = []
-    for corpus, run in runs.items():
+    for corpus, (run, prefix) in runs.items():
         path = cache / f"{corpus}-{per_corpus}.parquet"
         if path.is_file():
             frames.append(pd.read_parquet(path))
             continue
-        s = sample(run, per_corpus)
+        s = sample(run, per_corpus, prefix)
         s["corpus"] = corpus
         rows = s.to_dict("records")
         chunks = [rows[i:i + 20] for i in range(0, len(rows), 20)]
@@ -286,8 +254,9 @@ def variants_table(df: pd.DataFrame) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--run", action="append", required=True, metavar="CORPUS=RUN",
-                    help="a curation run folder (its split and filter tables), named by corpus")
+    ap.add_argument("--run", action="append", required=True, metavar="CORPUS=RUN[:PREFIX]",
+                    help="a curation run folder (its split and filter tables), named by corpus; with "
+                         ":PREFIX only the objects whose id starts with PREFIX")
     ap.add_argument("--per-corpus", type=int, default=800)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default="runs/fidelity")
@@ -295,8 +264,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     runs = {}
     for item in args.run:
-        name, _, path = item.partition("=")
-        runs[name] = Path(path)
+        name, _, spec = item.partition("=")
+        path, _, prefix = spec.partition(":")
+        runs[name] = (Path(path), prefix)
     t0 = time.perf_counter()
     df = compute(runs, args.per_corpus, args.jobs, Path(args.cache))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
