@@ -28,9 +28,9 @@ DEFAULTS: dict = {
     },
     "unwrap": {"backend": "blender", "iterations": 640, "tolerance": 1e-5, "first_round": 10, "timeout_s": 120.0},
     "score": {
-        "alignment": "rotate",
-        "resolution": 256,
-        "style": "silhouette",
+        "alignment": "axis",
+        "resolution": 128,
+        "style": "both",
         "allow_reflection": True,
         "margin_px": 4,
     },

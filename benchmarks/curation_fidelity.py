@@ -46,18 +46,28 @@ VARIANTS: dict[str, tuple[str, bool, str, int]] = {
     "rotate+mirror, normals, 256": ("rotate", True, "normals", 256),
     "rotate+mirror, both, 256": ("rotate", True, "both", 256),
     "rotate+mirror, silhouette, 64": ("rotate", True, "silhouette", 64),
+    "rotate+mirror, normals, 128": ("rotate", True, "normals", 128),
+    "rotate+mirror, silhouette, 128": ("rotate", True, "silhouette", 128),
+    "rotate+mirror, both, 128": ("rotate", True, "both", 128),
+    "rotate+mirror, normals, 64": ("rotate", True, "normals", 64),
     "axis+mirror, silhouette, 256": ("axis", True, "silhouette", 256),
     "axis+mirror, normals, 256": ("axis", True, "normals", 256),
     "axis+mirror, both, 256": ("axis", True, "both", 256),
     "axis+mirror, silhouette, 64": ("axis", True, "silhouette", 64),
+    "axis+mirror, silhouette, 128": ("axis", True, "silhouette", 128),
+    "axis+mirror, normals, 128": ("axis", True, "normals", 128),
+    "axis+mirror, both, 128": ("axis", True, "both", 128),
+    "axis+mirror, normals, 64": ("axis", True, "normals", 64),
     "axis, no mirror, silhouette, 256": ("axis", False, "silhouette", 256),
     "translate_scale+mirror, silhouette, 256": ("translate_scale", True, "silhouette", 256),
     "box+mirror, silhouette, 256": ("box", True, "silhouette", 256),
     "none, silhouette, 256": ("none", False, "silhouette", 256),
 }
 #: variants whose SSIM is also computed for every iteration setting and the libigl backend
-FULL = ("rotate+mirror, silhouette, 256 (old default)", "axis+mirror, silhouette, 256",
-        "axis+mirror, normals, 256", "axis+mirror, both, 256")
+FULL = ("rotate+mirror, silhouette, 256 (old default)", "axis+mirror, both, 128",
+        "axis+mirror, silhouette, 256", "axis+mirror, normals, 256", "axis+mirror, both, 256")
+#: the default of pipelines/artuv200k.toml (chosen from the variants table)
+CHOSEN = "axis+mirror, both, 128"
 BASE_LAYOUTS = ("ms10", "ms_conv", "lscm")
 ALL_LAYOUTS = ("ms10", "ms25", "ms50", "ms100", "ms_conv", "slim_conv", "lscm")
 
@@ -88,7 +98,9 @@ def distortion_sf(V, F, uv) -> float:
     return float(distortion_scale_free(s1, s2, triangle_areas_3d(V, F), valid))
 
 
-def island_row(r: dict) -> dict:
+def island_row(r: dict, only: tuple[str, ...] | None = None) -> dict:
+    """Every layout and score of one island; with ``only``, just the base layouts' SSIMs under
+    those variants (to extend a cache with new variants)."""
     from artuv_bench.curate.score import ssim_score
     from artuv_bench.curate.split import island_arrays
     from artuv_bench.unwrap import NotConverged, UnwrapError, sd_energy, unwrap_chart
@@ -99,9 +111,14 @@ def island_row(r: dict) -> dict:
            "n_vertices": len(V), "energy_artist": sd_energy(V, F, uv_art),
            "distortion_artist": distortion_sf(V, F, uv_art)}
     layouts = {}
-    for name, call in [*[(f"ms{k}", (lambda k=k: unwrap_chart(V, F, "blender", k))) for k in FIXED],
-                       ("ms_conv", lambda: unwrap_chart(V, F, "blender", BUDGET, TOL)),
-                       ("slim_conv", lambda: unwrap_chart(V, F, "slim", BUDGET, TOL))]:
+    solvers = [*[(f"ms{k}", (lambda k=k: unwrap_chart(V, F, "blender", k))) for k in FIXED],
+               ("ms_conv", lambda: unwrap_chart(V, F, "blender", BUDGET, TOL)),
+               ("slim_conv", lambda: unwrap_chart(V, F, "slim", BUDGET, TOL))]
+    if only is not None:
+        out = {"island_id": r["island_id"]}
+        want = set(ALL_LAYOUTS) if any(v in FULL for v in only) else set(BASE_LAYOUTS)
+        solvers = [x for x in solvers if x[0] in want]
+    for name, call in solvers:
         try:
             res = call()
             ok = True
@@ -120,6 +137,8 @@ def island_row(r: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - a failed LSCM is a result
         out["lscm_error"] = type(exc).__name__
     for vname, (alignment, mirror, style, res_px) in VARIANTS.items():
+        if only is not None and vname not in only:
+            continue
         names = ALL_LAYOUTS if vname in FULL else BASE_LAYOUTS
         for lname in names:
             if lname in layouts:
@@ -128,17 +147,17 @@ def island_row(r: dict) -> dict:
                 out[f"ssim_{key(vname)}_{lname}"] = s["ssim"]
                 if lname == "ms_conv" and vname == next(iter(VARIANTS)):
                     out["rotation_deg"], out["reflected"] = s["rotation_deg"], s["reflected"]
-    if "ms_conv" in layouts:
+    if "ms_conv" in layouts and only is None:
         for style in ("silhouette", "normals"):
             out[f"affine_{style}"] = ssim_score(V, F, uv_art, layouts["ms_conv"], resolution=256, style=style,
                                                 alignment="affine")["ssim"]
     return out
 
 
-def _chunk(rows: list[dict]) -> list[dict]:
+def _chunk(rows: list[dict], only=None) -> list[dict]:
     import bpy  # noqa: F401  (before anything that loads pymeshlab)
 
-    return [island_row(r) for r in rows]
+    return [island_row(r, only) for r in rows]
 
 
 def compute(runs: dict[str, tuple[Path, str]], per_corpus: int, jobs: int, cache: Path) -> pd.DataFrame:
@@ -149,7 +168,23 @@ def compute(runs: dict[str, tuple[Path, str]], per_corpus: int, jobs: int, cache
     for corpus, (run, prefix) in runs.items():
         path = cache / f"{corpus}-{per_corpus}.parquet"
         if path.is_file():
-            frames.append(pd.read_parquet(path))
+            df = pd.read_parquet(path)
+            new = tuple(v for v in VARIANTS
+                        if any(f"ssim_{key(v)}_{lay}" not in df for lay in (ALL_LAYOUTS if v in FULL else BASE_LAYOUTS)))
+            if new:  # variants added since the cache was written: their scores for the same islands
+                s = sample(run, per_corpus, prefix)
+                s = s[s["island_id"].isin(set(df["island_id"]))]
+                s["corpus"] = corpus
+                rows = s.to_dict("records")
+                t0 = time.perf_counter()
+                done = Parallel(n_jobs=jobs, backend="loky")(
+                    delayed(_chunk)(rows[i:i + 20], new) for i in range(0, len(rows), 20))
+                extra = pd.DataFrame([r for c in done for r in c])
+                extra = extra[["island_id"] + [c for c in extra if c.startswith("ssim_") and c not in df]]
+                df = df.merge(extra, on="island_id", how="left", validate="one_to_one")
+                df.to_parquet(path)
+                print(f"{corpus}: {len(new)} new variants in {time.perf_counter() - t0:.0f} s", flush=True)
+            frames.append(df)
             continue
         s = sample(run, per_corpus, prefix)
         s["corpus"] = corpus
@@ -247,7 +282,8 @@ def variants_table(df: pd.DataFrame) -> str:
                 rot_s = pct(rot)
             else:
                 cls, rot_s = "-", "-"
-            lines.append(f"| {vname} | {corpus} | {pct(band(s10))} | {pct(band(sc))} | {len(kept)} "
+            label = f"**{vname} (default)**" if vname == CHOSEN else vname
+            lines.append(f"| {label} | {corpus} | {pct(band(s10))} | {pct(band(sc))} | {len(kept)} "
                          f"({kept['object_id'].nunique()}) | {pct(rep10)} | {pct(repc)} | {rot_s} | {cls} |")
     return "\n".join(lines)
 

@@ -74,11 +74,13 @@ def test_caps_sample_deterministically_say_so_and_drop_stale_thumbnails(run, tmp
     out = tmp_path / "g"
     assert main(["gallery", str(run), "--out", str(out)]) == 0
     full = cards(out / "index.html")
+    n_kept = len(pd.read_parquet(run / "dataset"))
+    assert n_kept > 2 and sum(c["reason"] == "kept" for c in full) == n_kept
     assert main(["gallery", str(run), "--out", str(out), "--max-kept", "2", "--rejected-per-reason", "1"]) == 0
-    assert "gallery: 2 of 4 kept" in capsys.readouterr().out
+    assert f"gallery: 2 of {n_kept} kept" in capsys.readouterr().out
     got = cards(out / "index.html")
     assert sum(c["reason"] == "kept" for c in got) == 2
-    assert "Showing 2 of 4 kept islands: a deterministic sample" in (out / "index.html").read_text()
+    assert f"Showing 2 of {n_kept} kept islands: a deterministic sample" in (out / "index.html").read_text()
     by_reason = {}
     for c in got:
         by_reason.setdefault((c["stage"], c["reason"]), []).append(c["id"])
