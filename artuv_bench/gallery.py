@@ -112,7 +112,10 @@ def collect(run: Path) -> tuple[list[Card], dict]:
                          "run artuv-bench curate --out DIR first")
     base = ["island_id", "object_id", "status", "reason", "error"]
     ingest = _read(run, "ingest", ["object_id", "source", "status", "reason", "error"])
-    source = {r["object_id"]: _text(r.get("source")) for r in ingest.to_dict("records")}
+    from .curate.card import source_group  # the dataset card's source groups (a folder's subfolders)
+
+    source = {r["object_id"]: source_group(r["object_id"], _text(r.get("source")))
+              for r in ingest.to_dict("records")}
     tables = {"split": _records(_read(run, "split", base + ["island", "n_vertices", "n_faces"])),
               "filter": _records(_read(run, "filter", base)),
               "unwrap": _records(_read(run, "unwrap", scalars=True)),

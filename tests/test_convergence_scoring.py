@@ -239,3 +239,15 @@ def test_dataset_card_reports_yield_per_source_procedure_and_what_the_band_holds
     for heading in ("## Procedure", "## Yield per source", "## What the band holds"):
         assert heading in md
     assert json.loads((out / "dataset_card.json").read_text())["yields_by_source"] == card["yields_by_source"]
+
+
+def test_island_fingerprint_finds_copies_up_to_translation_and_scale():
+    from artuv_bench.curate.card import island_fingerprint
+
+    P, F = grid(4, 3)
+    V = np.c_[P, 0.1 * P[:, 0] ** 2]
+    uv = P * [1.0, 0.7]
+    a = island_fingerprint(V, F, uv)
+    assert island_fingerprint(V * 3 + 5, F, uv * 0.25 + [2, 7]) == a       # an instance, another tile
+    assert island_fingerprint(V, F, uv @ rot(90).T) != a                    # the artist turned this copy
+    assert island_fingerprint(V, F, uv * [1.0, 1.2]) != a                   # or stretched it

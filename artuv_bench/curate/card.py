@@ -115,6 +115,33 @@ def validation_summary(out: Path) -> dict:
             "difference": {k: int((v["difference"] == k).sum()) for k in ("orientation", "scale", "shape")}}
 
 
+def island_fingerprint(V: np.ndarray, F: np.ndarray, UV: np.ndarray, digits: int = 4) -> str:
+    """Equal for copies of one island: the same faces, 3D shape up to translation and scale, and UV up
+    to translation and scale (rounded to ``digits`` decimals of the RMS radius): instanced or
+    repeated geometry."""
+    import hashlib
+
+    def norm(P):
+        C = P - P.mean(axis=0)
+        r = float(np.sqrt((C ** 2).sum(axis=1).mean())) or 1.0
+        return np.round(C / r, digits) + 0.0
+
+    h = hashlib.sha1(np.ascontiguousarray(F, dtype=np.int64).tobytes())
+    h.update(norm(V).tobytes())
+    h.update(norm(UV).tobytes())
+    return h.hexdigest()
+
+
+def distinct_islands(out: Path) -> dict:
+    """How many kept islands are copies of another kept island (instances, repeated parts)."""
+    d = _table(out, "dataset", ["object_id", "vertices", "faces", "uv"])
+    if not len(d):
+        return {}
+    keys = [island_fingerprint(np.asarray(v, float).reshape(-1, 3), np.asarray(f).reshape(-1, 3),
+                               np.asarray(u, float).reshape(-1, 2)) for v, f, u in zip(d["vertices"], d["faces"], d["uv"])]
+    return {"islands": int(len(d)), "distinct": int(len(set(keys)))}
+
+
 def overlap_effect(out: Path) -> dict:
     """What ``filter.drop_overlapping_objects`` does (or would do) to the dataset."""
     f = _table(out, "filter", ["object_id", "cross_overlap_islands", "reason"])
@@ -165,7 +192,7 @@ def write_card(out: Path, summary: dict, cfg: dict, source: str) -> dict:
                                                                              cfg["select"]["ssim_max"]]},
         "yields_by_source": yields_by_source(out), "unwrap": unwrap_summary(out),
         "validation": validation_summary(out), "overlapping_objects": overlap_effect(out),
-        "tiling_uvs": tiling_summary(out),
+        "tiling_uvs": tiling_summary(out), "distinct_islands": distinct_islands(out),
         "config": cfg,
     }
     write_json(out / "dataset_card.json", card)
@@ -215,6 +242,11 @@ def write_card(out: Path, summary: dict, cfg: dict, source: str) -> dict:
                   f"{d['orientation']} ({100 * d['orientation'] / n:.1f}%); by non-uniform scale or shear (matches "
                   f"after an affine map): {d['scale']} ({100 * d['scale'] / n:.1f}%); by shape: {d['shape']} "
                   f"({100 * d['shape'] / n:.1f}%)."]
+    di = card["distinct_islands"]
+    if di:
+        lines += ["", f"Distinct islands: {di['distinct']} of {di['islands']} kept islands are not copies of another "
+                  "kept island (copies: the same faces, 3D shape and UV layout up to translation and scale; "
+                  "instanced or repeated parts). Nothing is deduplicated; a training split by object keeps copies together."]
     ov = card["overlapping_objects"]
     if ov:
         lines += ["", f"Objects whose islands overlap each other: {ov['objects_with_overlapping_islands']}. "
