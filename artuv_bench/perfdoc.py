@@ -21,9 +21,9 @@ def publish(path: Path | None, key: str, title: str, body: str, command: str) ->
     return body
 
 
-def update_section(path: Path, key: str, title: str, body: str) -> None:
+def update_section(path: Path, key: str, title: str, body: str, level: int = 2) -> None:
     text = path.read_text(encoding="utf-8") if path.exists() else HEADER
-    block = f"<!-- {key}:start -->\n## {title}\n\n{body.strip()}\n<!-- {key}:end -->"
+    block = f"<!-- {key}:start -->\n{'#' * level} {title}\n\n{body.strip()}\n<!-- {key}:end -->"
     pattern = re.compile(rf"<!-- {re.escape(key)}:start -->.*?<!-- {re.escape(key)}:end -->", re.S)
     text = pattern.sub(lambda _m: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)

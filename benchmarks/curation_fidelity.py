@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import platform
 import sys
@@ -195,6 +196,10 @@ def compute(runs: dict[str, tuple[Path, str]], per_corpus: int, jobs: int, cache
         df = pd.DataFrame([r for c in done for r in c])
         df.attrs["wall_s"] = time.perf_counter() - t0
         df.to_parquet(path)
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        path.with_suffix(".json").write_text(json.dumps(
+            {"wall_s": round(time.perf_counter() - t0, 1), "jobs": jobs, "load_at_end": round(load, 1),
+             "machine": f"{platform.machine()}, {os.cpu_count()} cores"}))
         frames.append(df)
         print(f"{corpus}: {len(df)} islands in {time.perf_counter() - t0:.0f} s", flush=True)
     return pd.concat(frames, ignore_index=True)
@@ -305,11 +310,17 @@ def main(argv=None) -> int:
         runs[name] = (Path(path), prefix)
     t0 = time.perf_counter()
     df = compute(runs, args.per_corpus, args.jobs, Path(args.cache))
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    runs_meta = []
+    for corpus in runs:
+        meta = Path(args.cache) / f"{corpus}-{args.per_corpus}.json"
+        m = json.loads(meta.read_text()) if meta.is_file() else {}
+        runs_meta.append(f"{corpus}: {m.get('wall_s', '?')} s wall in {m.get('jobs', '?')} workers on "
+                         f"{m.get('machine', '?')}, load average {m.get('load_at_end', '?')} at the end"
+                         + (f" ({m['note']})" if m.get("note") else ""))
     where = (f"Sample: {', '.join(f'{c} {n}' for c, n in df['corpus'].value_counts(sort=False).items())} islands "
-             f"(filter-kept islands ranked by sha256 of their id). {platform.machine()}, {os.cpu_count()} cores, "
-             f"{args.jobs} workers, load {load:.1f} when the tables were written; times are inside each solver "
-             "call, measured with other work running, so compare them as ratios within a row group.")
+             "(filter-kept islands ranked by sha256 of their id). Computed " + "; ".join(runs_meta) + ". Times are "
+             "inside each solver call, measured while other jobs shared the cores: compare them as ratios "
+             "within a corpus.")
     command = f"python benchmarks/curation_fidelity.py {' '.join(sys.argv[1:]) if argv is None else ' '.join(argv)}"
     sections = {
         "fidelity-iterations": ("Minimum Stretch iterations: band share and time", iterations_table(df)),
@@ -322,7 +333,7 @@ def main(argv=None) -> int:
         body = f"{table}\n\n{where}\n\nCommand: `{command}`."
         print(f"## {title}\n\n{body}\n")
         if args.write:
-            update_section(Path(args.write), k, title, body)
+            update_section(Path(args.write), k, title, body, level=3)
     print(f"({time.perf_counter() - t0:.0f} s)")
     return 0
 
