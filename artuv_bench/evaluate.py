@@ -55,6 +55,10 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("artuv_refined_charts", True, "", "charts the ArtUV network refined (its prediction kept)", "run"),
     MetricInfo("artuv_fallback_charts", False, "", "charts where the ArtUV prediction folded and the Minimum "
                "Stretch initialisation was kept", "run"),
+    MetricInfo("artuv_gated_charts", False, "", "charts where the ArtUV prediction was more distorted than the "
+               "initialisation (scale-free, beyond the gate's tolerance) and the initialisation was kept", "run"),
+    MetricInfo("artuv_small_charts", False, "", "charts below the ArtUV training's minimum size (initialisation "
+               "kept, not predicted)", "run"),
     MetricInfo("artuv_skipped_charts", False, "", "charts over the ArtUV size limit (initialisation kept)", "run"),
     MetricInfo("ssim_artist", True, "", "proxy: mean over charts of the SSIM between the aligned silhouette of "
                "the method's chart and the artist's (given-seams protocol, seam-respecting methods only)", "neatness"),

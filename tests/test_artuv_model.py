@@ -319,13 +319,49 @@ def two_chart_mesh():
     return Mesh(V, F, name="grid"), seams
 
 
-def test_artuv_method_refines_each_chart(tmp_path):
+def test_artuv_method_refines_each_chart(tmp_path, monkeypatch):
     from artuv_bench.methods import get_method
+    from artuv_bench.models.artuv import method as M
     mesh, seams = two_chart_mesh()
     m = get_method("artuv", weights=str(_tiny_weights(tmp_path / "w.pt")))
-    out = m.unwrap(mesh, seams)
+    out = m.unwrap(mesh, seams)                 # the tiny random network: every chart takes a branch
     assert out.UV.shape[1] == 2 and out.FUV.shape == mesh.F.shape and np.isfinite(out.UV).all()
-    assert m.stats == {"artuv_refined_charts": 2.0, "artuv_fallback_charts": 0.0, "artuv_skipped_charts": 0.0}
+    assert sum(m.stats[k] for k in ("artuv_refined_charts", "artuv_fallback_charts", "artuv_gated_charts")) == 2.0
+    assert m.stats["artuv_small_charts"] == m.stats["artuv_skipped_charts"] == 0.0
+    # a prediction no more distorted than the initialisation (a similarity of it) is kept
+    turn = np.array([[0.0, -1.0], [1.0, 0.0]])
+    monkeypatch.setattr(M, "predict_charts", lambda net, charts, **kw: [3 * Q @ turn.T for _, _, Q in charts])
+    m.unwrap(mesh, seams)
+    assert m.stats["artuv_refined_charts"] == 2.0 and m.stats["artuv_gated_charts"] == 0.0
+
+
+def test_artuv_gate_refuses_a_prediction_more_distorted_than_its_input(tmp_path, monkeypatch):
+    from artuv_bench.methods import get_method
+    from artuv_bench.models.artuv import method as M
+    mesh, seams = two_chart_mesh()
+    monkeypatch.setattr(M, "predict_charts", lambda net, charts, **kw: [Q * [1.0, 1.6] for _, _, Q in charts])
+    m = get_method("artuv", weights=str(_tiny_weights(tmp_path / "w.pt")))
+    out = m.unwrap(mesh, seams)
+    assert m.stats["artuv_gated_charts"] == 2.0 and m.stats["artuv_refined_charts"] == 0.0
+    from artuv_bench.geometry import signed_areas_2d
+    init = get_method("blender-minstretch").unwrap(mesh, seams)    # the same 10-iteration Minimum Stretch
+    # the gated charts are the initialisation, moved side by side: every face keeps its UV area
+    assert np.allclose(signed_areas_2d(out.UV, out.FUV), signed_areas_2d(init.UV, init.FUV), rtol=1e-6, atol=1e-12)
+    # a stretch within the tolerance passes
+    monkeypatch.setattr(M, "predict_charts", lambda net, charts, **kw: [Q * [1.0, 1.001] for _, _, Q in charts])
+    m.unwrap(mesh, seams)
+    assert m.stats["artuv_refined_charts"] == 2.0
+
+
+def test_artuv_small_charts_keep_their_initialisation_unpredicted(tmp_path, monkeypatch):
+    from artuv_bench.methods import get_method
+    from artuv_bench.models.artuv import method as M
+    mesh, seams = two_chart_mesh()
+    seen = []
+    monkeypatch.setattr(M, "predict_charts", lambda net, charts, **kw: seen.extend(charts) or [Q for _, _, Q in charts])
+    m = get_method("artuv", weights=str(_tiny_weights(tmp_path / "w.pt")), min_vertices=10_000)
+    m.unwrap(mesh, seams)
+    assert seen == [] and m.stats["artuv_small_charts"] == 2.0 and m.stats["artuv_refined_charts"] == 0.0
 
 
 def test_artuv_method_falls_back_when_the_prediction_folds(tmp_path, monkeypatch):

@@ -89,7 +89,7 @@ BUILTIN: dict[str, MethodInfo] = {m.name: m for m in [
        "artuv_bench.methods.meshlab_method:VoronoiAtlas"),
     _m("artist", "1", True, "the mesh's own artist UVs (the paper's Artist-manual row)", "per mesh",
        "returns the input UVs unchanged", "artuv_bench.methods.artist:Artist"),
-    _m("artuv", "small-3", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
+    _m("artuv", "small-4", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
        "Minimum Stretch per chart, then the ArtUV network (offsets), fold/self-overlap check per chart; --weights PATH",
        "artuv_bench.models.artuv.method:ArtUV"),
     _m("cmd", "1", False, "any external command exchanging OBJ files", "per tool",

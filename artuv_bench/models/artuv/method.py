@@ -2,13 +2,18 @@
 
 Per chart of the given seams (artist seams on the artuv benchmark, a seam provider's
 on fam): Blender's Minimum Stretch gives ``Q_i``; the network predicts ``Q_pred``;
-if ``Q_pred`` folds (any face's UV winding flips, or a face collapses) the chart
-falls back to ``Q_i``.  Charts over ``max_vertices`` (default 2000, four times the
+if ``Q_pred`` folds (any face's UV winding flips, or a face collapses, or the chart
+overlaps itself more than ``Q_i``) the chart falls back to ``Q_i``.  **Gate** (no ground
+truth needed): the prediction is also refused when its scale-free distortion is worse
+than ``Q_i``'s by more than ``gate_tolerance`` (relative, default 5%), and charts with
+fewer than ``min_vertices`` vertices (default 5, the curation's fragment cut: the
+network never saw smaller islands) keep ``Q_i`` without being predicted.  Charts over ``max_vertices`` (default 2000, four times the
 largest training island) keep ``Q_i`` too, and so do charts whose Minimum Stretch
 corners do not give one UV per chart vertex (Blender cut a non-disk chart its own
 way) or collapse (out of the training distribution, and
 the attention is quadratic).  The counts are reported per mesh as run metrics
-(``artuv_refined_charts``, ``artuv_fallback_charts``, ``artuv_skipped_charts``).
+(``artuv_refined_charts``, ``artuv_fallback_charts`` (folds), ``artuv_gated_charts``
+(distortion), ``artuv_small_charts``, ``artuv_skipped_charts``).
 The network is loaded when the method is made (torch import and weights: a few
 seconds, recorded in the run's ``info`` as ``load_seconds``), so ``runtime_s`` is
 Minimum Stretch plus inference, as a tool's start-up is not in its runtime either.
@@ -61,15 +66,38 @@ def folds(uv: np.ndarray, F: np.ndarray, reference: np.ndarray) -> bool:
     return len(overlapping_pairs(uv, F)[0]) > len(overlapping_pairs(reference, F)[0])
 
 
+def scale_free_distortion(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> float:
+    """The benchmark's scale-free ArtUV distortion of one chart layout."""
+    from ...geometry import triangle_areas_3d
+    from ...metrics.distortion import distortion_scale_free
+    from ...metrics.jacobian import face_jacobians, singular_values
+
+    J, valid = face_jacobians(V[F], uv[F])
+    s1, s2, _ = singular_values(J)
+    return float(distortion_scale_free(s1, s2, triangle_areas_3d(V, F), valid))
+
+
+def gate(V: np.ndarray, F: np.ndarray, pred: np.ndarray, init: np.ndarray, tolerance: float) -> str:
+    """Which branch a chart takes: ``"refined"``, ``"fallback"`` (folds or new overlap) or ``"gated"``
+    (scale-free distortion above the initialisation's by more than ``tolerance``, relative)."""
+    if folds(pred, F, init):
+        return "fallback"
+    d_pred, d_init = scale_free_distortion(V, F, pred), scale_free_distortion(V, F, init)
+    if not np.isfinite(d_pred) or d_pred > d_init * (1.0 + tolerance) + 1e-12:
+        return "gated"
+    return "refined"
+
+
 class ArtUV:
     info = BUILTIN["artuv"]
 
     def __init__(self, weights: str | None = None, max_vertices: int = 2000, iterations: int = 10,
-                 threads: int = 0):
+                 threads: int = 0, min_vertices: int = 5, gate_tolerance: float = 0.05):
         import time
 
         self.weights = str(weights or DEFAULT_WEIGHTS)
         self.max_vertices, self.iterations, self.threads = int(max_vertices), int(iterations), int(threads)
+        self.min_vertices, self.gate_tolerance = int(min_vertices), float(gate_tolerance)
         t0 = time.perf_counter()
         self.net = self._net()         # loaded once, before the timed unwrap (like a tool's start-up)
         self.load_seconds = time.perf_counter() - t0
@@ -98,7 +126,7 @@ class ArtUV:
         init = MinStretch(iterations=self.iterations).unwrap(mesh, seams)
         charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
         corner = init.UV[init.FUV]                         # (m, 3, 2) Blender's corner UVs
-        q_init, todo = [], []
+        q_init, todo, small = [], [], 0
         for k, ch in enumerate(charts):
             q = np.zeros((len(ch.V), 2))
             c = corner[ch.faces]
@@ -108,18 +136,22 @@ class ArtUV:
             # Blender's islands must match the chart (one UV per chart vertex) and not be collapsed;
             # otherwise (a non-disk chart Blender cut its own way) the chart keeps Blender's corners
             consistent = size > 0 and np.abs(q[ch.F] - c).max() <= 1e-9 * size
-            if consistent and 3 <= len(ch.V) <= self.max_vertices and len(ch.F) > 0:
+            if consistent and len(ch.V) < self.min_vertices and len(ch.F) > 0:
+                small += 1
+            elif consistent and 3 <= len(ch.V) <= self.max_vertices and len(ch.F) > 0:
                 todo.append(k)
         preds = predict_charts(self.net, [(charts[k].V, charts[k].F, q_init[k]) for k in todo])
         chart_corners = [corner[ch.faces] for ch in charts]
-        fallback = 0
+        branches = {"refined": 0, "fallback": 0, "gated": 0}
         for k, p in zip(todo, preds):
-            if folds(p, charts[k].F, q_init[k]):
-                fallback += 1
-            else:
+            branch = gate(charts[k].V, charts[k].F, p, q_init[k], self.gate_tolerance)
+            branches[branch] += 1
+            if branch == "refined":
                 chart_corners[k] = p[charts[k].F]
-        self.stats = {"artuv_refined_charts": float(len(todo) - fallback), "artuv_fallback_charts": float(fallback),
-                      "artuv_skipped_charts": float(len(charts) - len(todo))}
+        self.stats = {"artuv_refined_charts": float(branches["refined"]),
+                      "artuv_fallback_charts": float(branches["fallback"]),
+                      "artuv_gated_charts": float(branches["gated"]), "artuv_small_charts": float(small),
+                      "artuv_skipped_charts": float(len(charts) - len(todo) - small)}
         # charts side by side (the common packer repacks them), then shared UV vertices per (vertex, UV)
         out = np.zeros_like(corner)
         x = 0.0
