@@ -205,6 +205,28 @@ def paired(df: pd.DataFrame, benchmark: str, a: str, b: str, metrics: list[str])
     return pd.DataFrame(rows)
 
 
+#: bands of the initialisation's ssim_artist for the paired breakdown: (label, low, high), high exclusive
+SSIM_BANDS = [("below 0.8", -np.inf, 0.8), ("0.8 to 0.95", 0.8, 0.95), ("0.95 and above", 0.95, np.inf)]
+
+
+def paired_by_band(df: pd.DataFrame, benchmark: str, a: str, b: str, metrics: list[str],
+                   by: str = "ssim_artist") -> pd.DataFrame:
+    """:func:`paired` within bands of ``b``'s ``by`` per mesh (how far the initialisation was from the
+    artist), so a reader sees where the refinement helps and where it is gated off."""
+    d = df[(df["benchmark"] == benchmark) & (df["status"] == "ok")]
+    ref = d[(d["method"] == b) & (d["metric"] == by)].set_index("mesh")["value"]
+    out = []
+    for label, lo, hi in SSIM_BANDS:
+        meshes = set(ref[(ref >= lo) & (ref < hi)].index)
+        if not meshes:
+            continue
+        t = paired(d[d["mesh"].isin(meshes)], benchmark, a, b, metrics)
+        if not t.empty:
+            t.insert(0, "band", label)
+            out.append(t)
+    return pd.concat(out, ignore_index=True) if out else pd.DataFrame()
+
+
 def _paired_markdown(df: pd.DataFrame, benchmark: str) -> list[str]:
     out = []
     for a, b in PAIRS:
@@ -219,6 +241,13 @@ def _paired_markdown(df: pd.DataFrame, benchmark: str) -> list[str]:
                  str(r["equal"])] for r in t.to_dict("records")]
         out += [_md_table(["metric", "meshes", a, b, f"mean {a} - {b}", "median difference", "better", "worse",
                            "equal"], rows), ""]
+        bands = paired_by_band(df, benchmark, a, b, ["ssim_artist", "distortion_scale_free"])
+        if not bands.empty:
+            out += [f"By how far `{b}` was from the artist (its `ssim_artist` per mesh):", ""]
+            rows = [[r["band"], r["metric"] + _direction(r["metric"]), str(r["n"]), fmt(r[f"{a}_mean"]),
+                     fmt(r[f"{b}_mean"]), str(r["better"]), str(r["worse"]), str(r["equal"])]
+                    for r in bands.to_dict("records")]
+            out += [_md_table([f"{b} ssim_artist", "metric", "meshes", a, b, "better", "worse", "equal"], rows), ""]
         d = df[(df["benchmark"] == benchmark) & (df["method"] == a) & (df["status"] == "ok")]
         counts = d[d["metric"].str.startswith(f"{a}_")].groupby("metric")["value"].sum()
         if len(counts):

@@ -147,3 +147,10 @@ def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
     md = (tmp_path / "lb" / "artuv.md").read_text()
     assert "`artuv` against its initialisation `blender-minstretch`" in md
     assert "Charts over all meshes: fallback_charts 3." in md
+    # by band of the initialisation's ssim_artist: m1 (0.8) is in "0.8 to 0.95", m2 (0.6) "below 0.8"
+    from artuv_bench.leaderboard import paired_by_band
+    b = paired_by_band(df, "artuv", "artuv", "blender-minstretch", ["ssim_artist"]).set_index("band")
+    assert set(b.index) == {"below 0.8", "0.8 to 0.95"}
+    assert (b.loc["below 0.8", "n"], b.loc["below 0.8", "worse"]) == (1, 1)
+    assert (b.loc["0.8 to 0.95", "n"], b.loc["0.8 to 0.95", "better"]) == (1, 1)
+    assert "By how far `blender-minstretch` was from the artist" in md
