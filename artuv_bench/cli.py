@@ -224,7 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda, cuda:1, ...")
     t.add_argument("--max-minutes", type=float, default=0.0, help="stop cleanly (with a checkpoint) after this")
     t.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
-    t.add_argument("--pool", choices=["dataset", "scored"], help="artuv: kept islands only (default) or all scored")
+    t.add_argument("--pool", help="artuv: dataset (kept islands, default), scored (all scored), or "
+                   "dataset+identity[:R] (kept islands plus R times as many islands Minimum Stretch already gets right)")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)
 

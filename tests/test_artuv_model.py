@@ -422,3 +422,29 @@ def test_artuv_method_keeps_blenders_corners_on_a_chart_it_cannot_refine(tmp_pat
     a = signed_areas_2d(out.UV, out.FUV)
     b = signed_areas_2d(ref.UV, ref.FUV)
     assert np.allclose(np.abs(a), np.abs(b), rtol=1e-6, atol=1e-12) and (np.sign(a) == np.sign(b)).all()
+
+
+def test_identity_pool_adds_islands_minimum_stretch_already_gets_right(tmp_path):
+    import pandas as pd
+
+    from artuv_bench.config import load_config
+    from artuv_bench.curate.runner import curate
+    from artuv_bench.embedded import write_embedded
+    from artuv_bench.models.artuv.data import IDENTITY_MIN_SSIM, load_islands
+
+    out = tmp_path / "run"
+    curate(write_embedded(tmp_path / "src"), out, load_config(overrides={"unwrap": {"iterations": 40}}),
+           progress=False)
+    kept = load_islands(out, exclude_sha256=set())
+    both = load_islands(out, exclude_sha256=set(), pool="dataset+identity")
+    half = load_islands(out, exclude_sha256=set(), pool="dataset+identity:0.5")
+    score = pd.read_parquet(out / "score").set_index("island_id")
+    good = score[(score["status"] == "ok") & (score["ssim"] >= IDENTITY_MIN_SSIM)]
+    ids = {i.island_id for i in kept}
+    extra = [i for i in both if i.island_id not in ids]
+    assert ids <= {i.island_id for i in both}
+    assert len(extra) == min(len(kept), len(good)) > 0
+    assert all(score.loc[i.island_id, "ssim"] >= IDENTITY_MIN_SSIM for i in extra)
+    assert len(half) - len(kept) == min(round(0.5 * len(kept)), len(good))
+    with pytest.raises(ValueError, match="unknown pool"):
+        load_islands(out, exclude_sha256=set(), pool="dataset+everything")

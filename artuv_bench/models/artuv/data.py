@@ -28,6 +28,10 @@ class Island:
     uv_init: np.ndarray
 
 
+#: identity samples: Minimum Stretch already this close to the artist UV (the curation's score)
+IDENTITY_MIN_SSIM = 0.95
+
+
 class TestObjectLeak(AssertionError):
     pass
 
@@ -43,9 +47,13 @@ def _read(folder: Path, columns=None):
 def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, pool: str = "dataset") -> list[Island]:
     """Islands of a curated folder, test objects removed; sorted by island id (deterministic).
 
-    ``pool``: ``dataset`` (the kept islands, the paper's recipe) or ``scored`` (every
+    ``pool``: ``dataset`` (the kept islands, the paper's recipe), ``scored`` (every
     island that was unwrapped and scored, whatever its SSIM: more data, mostly islands
-    the artist did not adjust).
+    the artist did not adjust) or ``dataset+identity[:R]``: the kept islands plus ``R``
+    (default 1) times as many *identity samples*, islands whose Minimum Stretch already
+    scores at least ``IDENTITY_MIN_SSIM`` against the artist UV (the target is the artist
+    UV, which equals its input up to the score's tolerance), chosen by the sha256 of their id,
+    so the network also learns to leave a good layout alone.
     """
     from ...benchmarks import artuv_test_objects
 
@@ -56,15 +64,24 @@ def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, po
     if pool == "dataset":
         t = _read(curated / "dataset")
         rows = [(r.island_id, r.object_id, r.vertices, r.faces, r.uv, r.uv_minstretch) for r in t.itertuples()]
-    elif pool == "scored":
-        score = _read(curated / "score", ["island_id", "status"])
+    elif pool == "scored" or pool.startswith("dataset+identity"):
+        score = _read(curated / "score", ["island_id", "status", "ssim"])
         ok = set(score.loc[score["status"] == "ok", "island_id"])
+        if pool != "scored":
+            head, _, ratio = pool.partition(":")
+            if head != "dataset+identity":
+                raise ValueError(f"unknown pool {pool!r}")
+            kept = _read(curated / "dataset", ["island_id"])["island_id"]
+            good = score[(score["status"] == "ok") & (score["ssim"] >= IDENTITY_MIN_SSIM)
+                         & ~score["island_id"].isin(set(kept))]["island_id"]
+            n = int(round(float(ratio or 1.0) * len(kept)))
+            ok = set(kept) | set(sorted(good, key=lambda i: hashlib.sha256(i.encode()).hexdigest())[:n])
         geo = _read(curated / "split", ["island_id", "object_id", "vertices", "faces", "uv"]).set_index("island_id")
         unw = _read(curated / "unwrap", ["island_id", "uv_unwrap"]).set_index("island_id")
         rows = [(i, geo.at[i, "object_id"], geo.at[i, "vertices"], geo.at[i, "faces"], geo.at[i, "uv"],
                  unw.at[i, "uv_unwrap"]) for i in sorted(ok)]
     else:
-        raise ValueError(f"unknown pool {pool!r}; choose 'dataset' or 'scored'")
+        raise ValueError(f"unknown pool {pool!r}; choose 'dataset', 'scored' or 'dataset+identity[:R]'")
     out = []
     for iid, oid, v, f, uv, q in rows:
         s = sha.get(oid, "")
