@@ -254,13 +254,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _terminate_as_interrupt() -> None:
+    """SIGTERM unwinds like Ctrl-C, so engines shut their workers down (a plain SIGTERM ended the
+    parent and left loky's workers computing, re-parented to init)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        def handler(signum, frame):
+            raise KeyboardInterrupt(f"signal {signum}")
+        signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _terminate_as_interrupt()
     try:
         return args.func(args)
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"artuv-bench: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        print(f"artuv-bench: interrupted ({exc or 'Ctrl-C'}); workers stopped, finished work is kept: "
+              "rerun the same command to resume", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

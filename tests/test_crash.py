@@ -285,3 +285,34 @@ def test_a_damaged_marker_means_the_part_is_redone(corpus, toml, reference, tmp_
     summary = runner.curate(corpus, out, load_config(toml), progress=False)
     assert summary["filter"]["shards_run"] == 1 and summary["unwrap"]["shards_run"] == 0
     assert_same_tables(out, reference)
+
+
+def test_sigterm_stops_the_workers_too(tmp_path):
+    """A plain SIGTERM used to end the parent only: its loky workers went on computing under init."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    from artuv_bench.embedded import write_embedded
+
+    src = write_embedded(tmp_path / "src")
+    for k in range(6):  # enough shards for the workers to be busy when the signal comes
+        write_embedded(tmp_path / "src" / f"copy{k}")
+    cmd = [sys.executable, "-m", "artuv_bench.cli", "curate", str(src), "--out", str(tmp_path / "run"),
+           "--jobs", "2", "--quiet", "--set", "run.shard_size=1"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    parent = psutil.Process(p.pid)
+    workers = []
+    deadline = time.time() + 120
+    while time.time() < deadline and not workers and p.poll() is None:
+        workers = [c for c in parent.children(recursive=True) if "loky" in " ".join(c.cmdline()).lower()]
+        time.sleep(0.2)
+    assert workers, "the curation finished before its workers could be seen"
+    p.send_signal(signal.SIGTERM)
+    _out, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    gone, alive = psutil.wait_procs(workers, timeout=20)
+    assert not alive, f"workers still running after SIGTERM: {[w.pid for w in alive]}"
