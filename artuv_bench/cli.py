@@ -127,6 +127,12 @@ def cmd_train(args) -> int:
         from .models.artuv.train import TrainConfig, train
         if args.pool:
             common["pool"] = args.pool
+        if args.loss_shares:
+            pairs = [item.partition("=") for item in args.loss_shares.split(",") if item.strip()]
+            if any(not sep for _, sep, _ in pairs):
+                raise ValueError(f"--loss-shares {args.loss_shares!r}: give TERM=SHARE,... (recon, silhouette, "
+                                 "distortion, overlap)")
+            common["loss_shares"] = {k.strip(): float(v) for k, _, v in pairs}
     else:
         from .models.seamgpt.train import TrainConfig, train
     summary = train(TrainConfig(**common))
@@ -224,6 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda, cuda:1, ...")
     t.add_argument("--max-minutes", type=float, default=0.0, help="stop cleanly (with a checkpoint) after this")
     t.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    t.add_argument("--loss-shares", metavar="TERM=SHARE,...",
+                   help="artuv: calibrate the loss weights so each term has this share of the loss at "
+                        "initialisation, e.g. recon=0.5,silhouette=0.25,distortion=0.25 (default: the paper's weights)")
     t.add_argument("--pool", help="artuv: dataset (kept islands, default), scored (all scored), or "
                    "dataset+identity[:R] (kept islands plus R times as many islands Minimum Stretch already gets right)")
     t.add_argument("--quiet", action="store_true")

@@ -448,3 +448,24 @@ def test_identity_pool_adds_islands_minimum_stretch_already_gets_right(tmp_path)
     assert len(half) - len(kept) == min(round(0.5 * len(kept)), len(good))
     with pytest.raises(ValueError, match="unknown pool"):
         load_islands(out, exclude_sha256=set(), pool="dataset+everything")
+
+
+def test_loss_weights_calibrate_to_the_requested_shares_at_initialisation():
+    from artuv_bench.models.artuv.model import ArtUVConfig
+    from artuv_bench.models.artuv.train import calibrate_weights, loss_shares
+
+    mcfg = ArtUVConfig.named("small")
+    terms = {"recon": 0.1, "silhouette": 0.025, "distortion": 0.2, "overlap": 0.0}
+    paper = loss_shares(terms, mcfg)   # the paper's weights on area-1 inputs: distortion is invisible
+    assert paper["recon"] == pytest.approx(0.1 / (0.1 + 0.025 + 0.2e-4))
+    assert paper["distortion"] < 2e-4 and paper["overlap"] == 0
+    w = calibrate_weights(terms, {"recon": 0.5, "silhouette": 0.25, "distortion": 0.25}, mcfg)
+    cal = ArtUVConfig.from_dict({**mcfg.as_dict(), **w})
+    got = loss_shares(terms, cal)
+    assert got["recon"] == pytest.approx(0.5) and got["distortion"] == pytest.approx(0.25)
+    # the total is unchanged (the learning rate keeps its meaning); overlap, zero at init, keeps its weight
+    total = lambda c: sum(getattr(c, f"w_{k}") * v for k, v in terms.items())  # noqa: E731
+    assert total(cal) == pytest.approx(total(mcfg)) and "w_overlap" not in w
+    assert calibrate_weights(terms, {}, mcfg) == {}
+    with pytest.raises(ValueError, match="unknown loss terms"):
+        calibrate_weights(terms, {"beauty": 1.0}, mcfg)

@@ -56,6 +56,9 @@ class TrainConfig:
     threads: int = 0                  # torch CPU threads (0: torch's default)
     max_seconds: float = 0.0          # stop early (cleanly, with a checkpoint) after this wall time; 0: no limit
     model_overrides: dict = field(default_factory=dict)
+    #: target share of each loss term in the total at initialisation, e.g. {"recon": 0.5, "silhouette":
+    #: 0.25, "distortion": 0.25}; empty: the paper's weights as configured (see :func:`calibrate_weights`)
+    loss_shares: dict = field(default_factory=dict)
 
 
 
@@ -103,6 +106,57 @@ def batch_indices(n: int, batch_size: int, seed: int, step: int, sizes: np.ndarr
         batches = perm.reshape(-1, batch_size)[rng.permutation(per_epoch)]
         return epoch, batches[k]
     return epoch, perm[k * batch_size:(k + 1) * batch_size]
+
+
+LOSS_TERMS = ("recon", "silhouette", "distortion", "overlap")
+
+
+def loss_shares(terms: dict, mcfg) -> dict:
+    """Each term's share of the weighted total for the unweighted ``terms`` (``{name: value}``)."""
+    weighted = {k: getattr(mcfg, f"w_{k}") * float(terms[k]) for k in LOSS_TERMS}
+    total = sum(weighted.values())
+    return {k: (v / total if total > 0 else float("nan")) for k, v in weighted.items()}
+
+
+def calibrate_weights(terms: dict, shares: dict, mcfg) -> dict:
+    """Loss weights ``{"w_<term>": w}`` giving each term in ``shares`` that share of the total at ``terms``.
+
+    The weights are scaled so the total equals the paper-weighted total (the learning rate keeps
+    its meaning).  A term zero at initialisation (the overlap term on an injective input) cannot be
+    calibrated and keeps its configured weight; terms not named keep theirs too.
+    """
+    unknown = set(shares) - set(LOSS_TERMS)
+    if unknown:
+        raise ValueError(f"unknown loss terms {sorted(unknown)}; choose from {LOSS_TERMS}")
+    if not shares:
+        return {}
+    fixed = {k: getattr(mcfg, f"w_{k}") * float(terms[k]) for k in LOSS_TERMS
+             if k not in shares or float(terms[k]) <= 0}
+    total = sum(getattr(mcfg, f"w_{k}") * float(terms[k]) for k in LOSS_TERMS)
+    free = {k: float(v) for k, v in shares.items() if float(terms[k]) > 0}
+    budget = total - sum(fixed.values())
+    norm = sum(free.values())
+    if budget <= 0 or norm <= 0:
+        return {}
+    return {f"w_{k}": budget * v / norm / float(terms[k]) for k, v in free.items()}
+
+
+def _init_terms(graphs, mcfg, device, batch_size=32) -> dict:
+    """The unweighted loss terms of the initialisation (prediction = Minimum Stretch) over ``graphs``."""
+    import torch
+
+    from .data import collate
+    from .losses import batch_losses
+
+    sums, n = dict.fromkeys(LOSS_TERMS, 0.0), 0
+    with torch.no_grad():
+        for i in range(0, len(graphs), batch_size):
+            b = collate(graphs[i:i + batch_size]).to(device)
+            L = batch_losses(b.uv0, b, mcfg)
+            for k in LOSS_TERMS:
+                sums[k] += float(L[k]) * b.num_graphs
+            n += b.num_graphs
+    return {k: v / max(1, n) for k, v in sums.items()}
 
 
 def _evaluate(net, graphs, mcfg, device, batch_size=32) -> dict:
@@ -154,6 +208,15 @@ def train(cfg: TrainConfig) -> dict:
         torch.set_num_threads(cfg.threads)
 
     net = ArtUVNet(mcfg).to(device)
+    # the loss shares at initialisation (the network's output is then Minimum Stretch), reported
+    # whatever the weights, and the weights calibrated to ``loss_shares`` when asked (the loss only:
+    # the network does not depend on them, so its initial weights are the same either way)
+    init = _init_terms(graphs, mcfg, device)
+    shares_configured = loss_shares(init, mcfg)
+    weights = calibrate_weights(init, cfg.loss_shares, mcfg)
+    if weights:
+        mcfg = ArtUVConfig.from_dict({**mcfg.as_dict(), **weights})
+    shares_used = loss_shares(init, mcfg)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     step = 0
     last = out / "last.pt"
@@ -231,6 +294,9 @@ def train(cfg: TrainConfig) -> dict:
         "n_val_objects": len({i.object_sha256 for i in val_isl}),
         "excluded_test_objects": "every artuv benchmark test object (asserted in data.load_islands)",
         "seconds_this_session": time.perf_counter() - t_start,
+        "loss_terms_at_init": init,
+        "loss_shares_at_init": {"configured_weights": shares_configured, "used_weights": shares_used,
+                                "requested": dict(cfg.loss_shares)},
     }
     (out / "run.json").write_text(json.dumps(summary, indent=2, default=str))
     try:
