@@ -144,9 +144,10 @@ def excluded_objects(names) -> dict[str, str]:
 def custom(folder: str | Path, protocol: str = "full", name: str = "custom") -> Benchmark:
     from .curate.ingest import sha256_file
     from .loaders import FORMATS
+    from .sources import walk_files
 
     folder = Path(folder).resolve()
-    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in FORMATS and p.is_file())
+    files = [p for p in walk_files(folder) if p.suffix.lower() in FORMATS and p.is_file()]  # symlinks followed
     meshes = tuple(BenchmarkMesh(p.relative_to(folder).with_suffix("").as_posix().replace("/", "__"), str(p),
                                  sha256_file(str(p))) for p in files)
     digest = hashlib.sha256("".join(m.sha256 for m in meshes).encode()).hexdigest()[:12]

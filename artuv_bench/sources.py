@@ -161,11 +161,27 @@ def _companions(found: list[Path]) -> dict[Path, set[Path]]:
     return out
 
 
+def walk_files(root: str | Path) -> list[Path]:
+    """Every file below ``root``, symlinked folders followed (each real folder once: a link back to
+    an ancestor does not loop), sorted by path."""
+    seen: set[str] = set()
+    out = []
+    for d, dirs, files in os.walk(root, followlinks=True):
+        real = os.path.realpath(d)
+        if real in seen:
+            dirs[:] = []
+            continue
+        seen.add(real)
+        dirs.sort()
+        out.extend(Path(d) / f for f in files)
+    return sorted(out)
+
+
 def from_folder(root: Path, manifest: Path | None = None) -> list[SourceRecord]:
     """Every file below ``root``, one record each (see the module docstring for companions)."""
     known = _manifest(manifest)
     out = []
-    found = sorted(Path(d) / f for d, _dirs, files in os.walk(root, followlinks=True) for f in files)
+    found = walk_files(root)
     companions = _companions(found)
     for p in found:
         meta = known.get(p.resolve(), {})

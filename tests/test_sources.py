@@ -102,3 +102,21 @@ def test_3d_future_tree(tmp_path):
     assert [r.object_id for r in recs] == ["m1", "m2"]
     assert json.loads(recs[1].extra)["category"] == "Armchair"
     assert recs[0].path.endswith("m1/normalized_model.obj") and recs[0].format == "obj"
+
+
+def test_symlinked_folders_are_followed_once_by_the_folder_source_and_the_custom_benchmark(tmp_path):
+    from artuv_bench.benchmarks import custom
+    from artuv_bench.sources import from_folder, walk_files
+
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "cube.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    root = tmp_path / "root"
+    (root / "sub").mkdir(parents=True)
+    (root / "sub" / "linked").symlink_to(real, target_is_directory=True)
+    (root / "sub" / "loop").symlink_to(root, target_is_directory=True)   # a link back to an ancestor
+    files = walk_files(root)
+    assert [p.relative_to(root).as_posix() for p in files] == ["sub/linked/cube.obj"]
+    assert [r.object_id for r in from_folder(root)] == ["sub/linked/cube.obj"]
+    bench = custom(root)
+    assert [m.name for m in bench.meshes] == ["sub__linked__cube"]
