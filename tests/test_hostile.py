@@ -204,6 +204,5 @@ def test_an_evaluation_of_a_hostile_mesh_is_a_failure_row_with_its_reason(corpus
     assert rec["counts"] == {"ok": 0, "failed": 1, "skipped": 0}
     (row,) = pd.read_parquet(rec["results"]).itertuples()
     assert row.status == "failed" and row.mesh == "bomb"
-    # the worker reports the loader's reason itself, or as the MeshError it caught
-    assert row.reason == "buffer_size_mismatch" or (row.reason == "exception"
-                                                     and "MeshError: buffer_size_mismatch" in row.detail), row
+    # the worker reports the loader's own reason, as curation does (it used to be "exception")
+    assert row.reason == "buffer_size_mismatch", row
