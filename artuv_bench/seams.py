@@ -166,7 +166,22 @@ def provider_info(name: str) -> ProviderInfo:
 
 def provide(name: str, mesh: Mesh, **options) -> np.ndarray:
     """Seams ``(s, 2) int64`` of provider ``name`` on ``mesh``, repaired to disks where its info says so."""
-    provider = get_provider(name, **options)
+    return seams_of(get_provider(name, **options), mesh)
+
+
+def cache_key(provider: SeamProvider, mesh_sha256: str, options: dict | None = None) -> str:
+    """What cached seams depend on: the mesh file, the provider's info (its version names its weights
+    and decoding settings: ``seamgpt`` puts its checkpoint digest there) and its options."""
+    import hashlib
+    import json
+
+    blob = json.dumps({"mesh": mesh_sha256, "info": provider.info.as_dict(), "options": options or {}},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+def seams_of(provider: SeamProvider, mesh: Mesh) -> np.ndarray:
+    """:func:`provide` for a provider already made."""
     seams = np.asarray(provider.seams(mesh), dtype=np.int64).reshape(-1, 2)
     if provider.info.repaired:
         from .cutgraph import repair_cuts

@@ -33,25 +33,32 @@ def _limit_memory(mb: int) -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 
-def _cached_seams(task: dict, provider: str, mesh, provide):
+def _cached_seams(task: dict, provider: str, mesh):
     """Seams of a provider for this mesh, computed once per results folder and reused by every method.
 
-    The cache key is the provider and the mesh file's sha256; the time recorded is the time it took
-    to compute them (also when read from the cache), so ``seam_seconds`` means the same either way.
+    The cache key (:func:`artuv_bench.seams.cache_key`) is the mesh file's sha256, the provider's info
+    (its version: for ``seamgpt`` the checkpoint digest and the decoding settings) and its options,
+    so a changed provider recomputes instead of reading stale seams.  The time recorded is the time
+    it took to compute them (also when read from the cache), so ``seam_seconds`` means the same
+    either way.
     """
     import hashlib
     import os
 
+    from .seams import cache_key, get_provider, seams_of
+
     cache = task.get("seam_cache")
+    options = dict(task.get("seam_options") or {})
+    prov = get_provider(provider, **options)
     path = None
     if cache:
-        digest = hashlib.sha256(Path(task["mesh_path"]).read_bytes()).hexdigest()[:24]
-        path = Path(cache) / provider / f"{digest}.npz"
+        digest = hashlib.sha256(Path(task["mesh_path"]).read_bytes()).hexdigest()
+        path = Path(cache) / provider / f"{cache_key(prov, digest, options)}.npz"
         if path.is_file():
             z = np.load(path)
             return z["seams"], float(z["seconds"])
     t0 = time.perf_counter()
-    seams = provide(provider, mesh)
+    seams = seams_of(prov, mesh)
     seconds = time.perf_counter() - t0
     if path is not None and not task.get("seam_cache_readonly"):
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -78,7 +85,6 @@ def _contain(task: dict) -> dict:
 def run_task(task: dict) -> dict:
     from .benchmarks import load_mesh
     from .methods import BUILTIN, MethodError, get_method
-    from .seams import provide
 
     mesh = load_mesh(Path(task["mesh_path"]))
     options = dict(task.get("options") or {})
@@ -89,13 +95,13 @@ def run_task(task: dict) -> dict:
     labels, provider, seam_seconds = None, "", 0.0
     if needs:
         provider = _provider(task, True)
-        labels, seam_seconds = _cached_seams(task, provider, mesh, provide)
+        labels, seam_seconds = _cached_seams(task, provider, mesh)
     containment = _contain(task)
     method = get_method(task["method"], **options)  # the method's code runs from here on, contained
     if needs is None:  # undeclared: seams computed now, inside the sandbox, and never written to the cache
         provider = _provider(task, bool(method.info.needs_seams))
         if provider:
-            labels, seam_seconds = _cached_seams({**task, "seam_cache_readonly": True}, provider, mesh, provide)
+            labels, seam_seconds = _cached_seams({**task, "seam_cache_readonly": True}, provider, mesh)
     elif bool(method.info.needs_seams) != bool(needs):
         raise MethodError("info_changed", f"needs_seams is {method.info.needs_seams} here but was {needs} "
                                           "when the evaluation read the method's info")

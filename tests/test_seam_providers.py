@@ -260,3 +260,41 @@ def test_seam_quality_on_a_grid_shifted_by_one_row():
     empty = seam_quality(V, F, NONE, ref)
     assert np.isnan(empty["precision"]) and empty["recall"] == 0.0 and np.isnan(empty["f1"])
     assert empty["charts_pred"] == 1
+
+
+def test_seam_cache_key_changes_with_the_provider_version_and_options():
+    from artuv_bench.seams import PROVIDERS, ProviderInfo, cache_key
+
+    class Fake:
+        def __init__(self, version):
+            base = PROVIDERS["vsa"]
+            self.info = ProviderInfo(base.name, version, base.reference, base.description, base.loader, base.repaired)
+
+    sha = "ab" * 32
+    a = cache_key(Fake("1"), sha)
+    assert a == cache_key(Fake("1"), sha)                       # stable
+    assert a != cache_key(Fake("2"), sha)                       # a new version (or new weights) recomputes
+    assert a != cache_key(Fake("1"), sha, {"angle_limit": 50})  # so does another option
+    assert a != cache_key(Fake("1"), "cd" * 32)                 # and another mesh
+
+
+def test_worker_seam_cache_recomputes_when_the_provider_changes(tmp_path, monkeypatch):
+    from artuv_bench import seams as S
+    from artuv_bench import worker
+    from artuv_bench.shapes import cube_six_islands
+
+    mesh = cube_six_islands()
+    mesh_file = tmp_path / "m.bin"
+    mesh_file.write_bytes(b"the mesh file")
+    task = {"seam_cache": str(tmp_path / "cache"), "mesh_path": str(mesh_file)}
+    calls = []
+    real = S.seams_of
+    monkeypatch.setattr(S, "seams_of", lambda p, m: calls.append(p.info.version) or real(p, m))
+    worker._cached_seams(task, "artist", mesh)
+    worker._cached_seams(task, "artist", mesh)
+    assert calls == ["1"]                                        # the second call read the cache
+    monkeypatch.setitem(S.PROVIDERS, "artist", S.ProviderInfo(**{**S.PROVIDERS["artist"].as_dict(), "version": "2"}))
+    monkeypatch.setattr(S.Artist, "__init__", lambda self: setattr(self, "info", S.PROVIDERS["artist"]))
+    worker._cached_seams(task, "artist", mesh)
+    assert calls == ["1", "2"]                                   # a new provider version recomputed
+    assert len(list((tmp_path / "cache" / "artist").glob("*.npz"))) == 2
