@@ -154,3 +154,16 @@ def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
     assert (b.loc["below 0.8", "n"], b.loc["below 0.8", "worse"]) == (1, 1)
     assert (b.loc["0.8 to 0.95", "n"], b.loc["0.8 to 0.95", "better"]) == (1, 1)
     assert "By how far `blender-minstretch` was from the artist" in md
+
+
+def test_published_paths_are_relative_to_the_data_root_or_the_repo(tmp_path):
+    from artuv_bench.perfdoc import relative_paths
+
+    repo, data = tmp_path / "repo", tmp_path / "shared" / "data"
+    (repo / "runs").mkdir(parents=True)
+    data.mkdir(parents=True)
+    text = (f"Corpus: `{data}/artist` (817 objects); check `{repo}/runs/x` and `{tmp_path}/elsewhere/run`; "
+            "units 1/2 and ratio 3/4 and $ARTUV_BENCH_DATA/fam stay as they are.")
+    out = relative_paths(text, repo=repo, data_root=str(data))
+    assert "Corpus: `$ARTUV_BENCH_DATA/artist`" in out and "check `runs/x`" in out and "`../elsewhere/run`" in out
+    assert "units 1/2 and ratio 3/4 and $ARTUV_BENCH_DATA/fam stay" in out and str(tmp_path) not in out

@@ -103,8 +103,10 @@ def write_card(run: Path, dest: Path, name: str = "artuv-small", command: str = 
         command or f"artuv-bench train artuv --data CURATED --config {summary['model']['name']} --out RUN",
         "```",
     ]
+    from ...perfdoc import relative_paths
+
     path = dest / f"{name}.md"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(relative_paths("\n".join(lines) + "\n"))  # no machine's absolute folders in a card
     return path
 
 
