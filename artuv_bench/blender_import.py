@@ -413,8 +413,6 @@ def _confine(folder: Path, tmp: Path) -> str:
 
 
 def _landlock_reads(sb, folder: Path, tmp: Path) -> str:
-    import ctypes
-    import platform
     import site
     import sysconfig
 
@@ -432,33 +430,8 @@ def _landlock_reads(sb, folder: Path, tmp: Path) -> str:
               "/usr/share/zoneinfo"}
     rules = [(Path(p), read) for p in sorted(installed | system) if p] + [(folder, read), (tmp, read | write),
                                                                          (Path("/dev/null"), sb._FS_WRITE_FILE)]
-    libc = sb._libc()
-    create, add_rule, restrict = sb._SYSCALLS[platform.machine()]
     try:
-        if libc.prctl(sb._PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0) != 0:
-            raise OSError(ctypes.get_errno(), "prctl(PR_SET_NO_NEW_PRIVS) failed")
-        rfd = libc.syscall(create, ctypes.byref(attr), ctypes.c_size_t(size), ctypes.c_uint32(0))
-        if rfd < 0:
-            raise OSError(ctypes.get_errno(), "landlock_create_ruleset failed")
-        try:
-            for p, rights in rules:
-                try:
-                    fd = os.open(p, os.O_PATH | os.O_CLOEXEC)
-                except OSError:
-                    continue
-                try:
-                    if not p.is_dir():
-                        rights &= sb._FS_WRITE_FILE | _LL_READ_FILE | (sb._FS_TRUNCATE if abi >= 3 else 0)
-                    rule = sb._PathBeneathAttr(rights, fd)
-                    if libc.syscall(add_rule, ctypes.c_int(rfd), ctypes.c_int(sb._RULE_PATH_BENEATH),
-                                    ctypes.byref(rule), ctypes.c_uint32(0)) != 0:
-                        raise OSError(ctypes.get_errno(), f"landlock_add_rule failed for {p}")
-                finally:
-                    os.close(fd)
-            if libc.syscall(restrict, ctypes.c_int(rfd), ctypes.c_uint32(0)) != 0:
-                raise OSError(ctypes.get_errno(), "landlock_restrict_self failed")
-        finally:
-            os.close(rfd)
+        sb.restrict_self(attr, size, rules, sb._FS_WRITE_FILE | _LL_READ_FILE | (sb._FS_TRUNCATE if abi >= 3 else 0))
     except OSError as exc:
         return f"none: Landlock failed ({exc})"
     return "landlock"

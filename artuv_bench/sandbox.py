@@ -128,11 +128,43 @@ def _dac_writable(path: str) -> bool:
     return os.access(p, os.W_OK)
 
 
+def restrict_self(attr, size: int, rules, file_mask: int | None = None) -> None:
+    """Install a Landlock ruleset on this process (irrevocably): ``attr`` (a ``_RulesetAttr`` of
+    ``size`` bytes) names the handled rights, ``rules`` are ``(path, rights)`` pairs allowed beneath
+    each path (a path missing on this machine is skipped); with ``file_mask``, a path that is not a
+    folder gets only ``rights & file_mask`` (Landlock refuses folder rights on a file).  Raises
+    :class:`OSError` when the kernel refuses a step."""
+    libc = _libc()
+    create, add_rule, restrict = _SYSCALLS[platform.machine()]
+    if libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_NO_NEW_PRIVS) failed")
+    rfd = libc.syscall(create, ctypes.byref(attr), ctypes.c_size_t(size), ctypes.c_uint32(0))
+    if rfd < 0:
+        raise OSError(ctypes.get_errno(), "landlock_create_ruleset failed")
+    try:
+        for path, rights in rules:
+            try:
+                fd = os.open(path, os.O_PATH | os.O_CLOEXEC)
+            except OSError:
+                continue  # a folder that does not exist on this machine (e.g. no /dev/shm)
+            try:
+                if file_mask is not None and not Path(path).is_dir():
+                    rights &= file_mask
+                rule = _PathBeneathAttr(rights, fd)
+                if libc.syscall(add_rule, ctypes.c_int(rfd), ctypes.c_int(_RULE_PATH_BENEATH), ctypes.byref(rule),
+                                ctypes.c_uint32(0)) != 0:
+                    raise OSError(ctypes.get_errno(), f"landlock_add_rule failed for {path}")
+            finally:
+                os.close(fd)
+        if libc.syscall(restrict, ctypes.c_int(rfd), ctypes.c_uint32(0)) != 0:
+            raise OSError(ctypes.get_errno(), "landlock_restrict_self failed")
+    finally:
+        os.close(rfd)
+
+
 def _landlock(writable: list[Path], files: list[Path], network: bool) -> int:
     """``writable``: folders where every write is allowed; ``files``: files (or folders of files) that
     may be opened for writing and truncated, but not created, removed or renamed."""
-    libc = _libc()
-    create, add_rule, restrict = _SYSCALLS[platform.machine()]
     abi = landlock_abi()
     fs = _FS_WRITE_ABI1 | (_FS_REFER if abi >= 2 else 0) | (_FS_TRUNCATE if abi >= 3 else 0)
     attr = _RulesetAttr(fs, 0, 0)
@@ -144,29 +176,8 @@ def _landlock(writable: list[Path], files: list[Path], network: bool) -> int:
     if abi >= 6:
         size = 24
         attr.scoped = _SCOPE_SIGNAL | _SCOPE_ABSTRACT_UNIX_SOCKET
-    if libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0) != 0:
-        raise OSError(ctypes.get_errno(), "prctl(PR_SET_NO_NEW_PRIVS) failed")
-    rfd = libc.syscall(create, ctypes.byref(attr), ctypes.c_size_t(size), ctypes.c_uint32(0))
-    if rfd < 0:
-        raise OSError(ctypes.get_errno(), "landlock_create_ruleset failed")
-    try:
-        file_rights = _FS_WRITE_FILE | (_FS_TRUNCATE if abi >= 3 else 0)
-        for path, rights in [(p, fs) for p in writable] + [(p, file_rights) for p in files]:
-            try:
-                fd = os.open(path, os.O_PATH | os.O_CLOEXEC)
-            except OSError:
-                continue  # a folder that does not exist on this machine (e.g. no /dev/shm)
-            try:
-                rule = _PathBeneathAttr(rights, fd)
-                if libc.syscall(add_rule, ctypes.c_int(rfd), ctypes.c_int(_RULE_PATH_BENEATH), ctypes.byref(rule),
-                                ctypes.c_uint32(0)) != 0:
-                    raise OSError(ctypes.get_errno(), f"landlock_add_rule failed for {path}")
-            finally:
-                os.close(fd)
-        if libc.syscall(restrict, ctypes.c_int(rfd), ctypes.c_uint32(0)) != 0:
-            raise OSError(ctypes.get_errno(), "landlock_restrict_self failed")
-    finally:
-        os.close(rfd)
+    file_rights = _FS_WRITE_FILE | (_FS_TRUNCATE if abi >= 3 else 0)
+    restrict_self(attr, size, [(p, fs) for p in writable] + [(p, file_rights) for p in files])
     return abi
 
 
