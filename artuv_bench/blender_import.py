@@ -202,20 +202,14 @@ def load_blender(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     Raises :class:`MeshError` with a stable ``reason`` for anything unusable; never lets the
     importer crash the caller.
     """
-    from .loaders import _clean, _validate
+    from .loaders import _clean, _validate, checked_size
 
     t_wall = time.perf_counter()
     path = Path(path)
     fmt = fmt or BLENDER_FORMATS.get(path.suffix.lower(), "")
     if not is_blender_format(fmt):
         raise MeshError("unsupported_format", f"{fmt or path.suffix!r} is not read through Blender")
-    if not path.is_file():
-        raise MeshError("missing_file", str(path))
-    size = os.path.getsize(path)
-    if size == 0:
-        raise MeshError("empty_file", "0 bytes")
-    if size > max_file_bytes:
-        raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
+    size = checked_size(path, max_file_bytes)
     memory_mb = IMPORT_MEMORY_MB if memory_mb is None else memory_mb
     try:
         if fmt == "stl":

@@ -27,6 +27,18 @@ FORMATS = {".glb": "glb", ".gltf": "gltf", ".obj": "obj", ".ply": "ply", ".off":
 FORMATS.update(BLENDER_FORMATS)  # .fbx .blend .usd .usda .usdc .usdz .abc .stl: Blender's importers
 
 
+def checked_size(path: Path, max_file_bytes: int) -> int:
+    """The file's size, or :class:`MeshError` ``missing_file``, ``empty_file``, ``file_too_large``."""
+    if not path.is_file():
+        raise MeshError("missing_file", str(path))
+    size = os.path.getsize(path)
+    if size == 0:
+        raise MeshError("empty_file", "0 bytes")
+    if size > max_file_bytes:
+        raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
+    return size
+
+
 def format_of(path: str | Path) -> str:
     return FORMATS.get(Path(path).suffix.lower(), "")
 
@@ -905,16 +917,10 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     fmt = fmt or format_of(path)
     if not fmt:
         raise MeshError("unsupported_format", path.suffix)
-    if not path.is_file():
-        raise MeshError("missing_file", str(path))
-    size = os.path.getsize(path)
-    if size == 0:
-        raise MeshError("empty_file", "0 bytes")
-    if size > max_file_bytes:
-        raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
     if is_blender_format(fmt):  # FBX, .blend, USD, Alembic, STL: Blender's importers, in a child process
         return load_blender(path, fmt, max_faces=max_faces, max_file_bytes=max_file_bytes,
                             weld_tolerance=weld_tolerance, clean=clean)
+    size = checked_size(path, max_file_bytes)
     try:
         text, load_fmt, expect_faces = _precheck(path, fmt, size, max_faces, max_file_bytes)
     except MeshError:
