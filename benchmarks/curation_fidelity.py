@@ -89,21 +89,12 @@ def sample(run: Path, n: int, prefix: str = "") -> pd.DataFrame:
     return kept.sort_values("rank").head(n).reset_index(drop=True)
 
 
-def distortion_sf(V, F, uv) -> float:
-    from artuv_bench.geometry import triangle_areas_3d
-    from artuv_bench.metrics.distortion import distortion_scale_free
-    from artuv_bench.metrics.jacobian import face_jacobians, singular_values
-
-    J, valid = face_jacobians(V[F], uv[F])
-    s1, s2, _ = singular_values(J)
-    return float(distortion_scale_free(s1, s2, triangle_areas_3d(V, F), valid))
-
-
 def island_row(r: dict, only: tuple[str, ...] | None = None) -> dict:
     """Every layout and score of one island; with ``only``, just the base layouts' SSIMs under
     those variants (to extend a cache with new variants)."""
     from artuv_bench.curate.score import ssim_score
     from artuv_bench.curate.split import island_arrays
+    from artuv_bench.metrics.distortion import layout_distortion_scale_free as distortion_sf
     from artuv_bench.unwrap import NotConverged, UnwrapError, sd_energy, unwrap_chart
     from artuv_bench.unwrap.lscm import lscm
 

@@ -121,10 +121,10 @@ def island_fingerprint(V: np.ndarray, F: np.ndarray, UV: np.ndarray, digits: int
     repeated geometry."""
     import hashlib
 
+    from ..align import normalise  # centre at the mean, RMS radius 1
+
     def norm(P):
-        C = P - P.mean(axis=0)
-        r = float(np.sqrt((C ** 2).sum(axis=1).mean())) or 1.0
-        return np.round(C / r, digits) + 0.0
+        return np.round(normalise(P), digits) + 0.0
 
     h = hashlib.sha1(np.ascontiguousarray(F, dtype=np.int64).tobytes())
     h.update(norm(V).tobytes())

@@ -20,23 +20,16 @@ def _unit_scale(uv: np.ndarray, ch: Chart) -> np.ndarray:
 
 
 def lscm_chart(ch: Chart) -> np.ndarray:
-    import igl
+    """LSCM with the two boundary vertices farthest apart pinned (:func:`artuv_bench.unwrap.lscm.lscm`)."""
+    from ..unwrap import UnwrapError
+    from ..unwrap.lscm import lscm
 
-    F = np.ascontiguousarray(ch.F, dtype=np.int64)
-    bnd = igl.boundary_loop(F)
-    if len(bnd) < 2:
-        raise MethodError("closed_chart", f"a chart of {len(ch.F)} faces has no boundary")
-    # pin the two boundary vertices farthest apart
-    P = ch.V[bnd]
-    d = ((P[:, None] - P[None]) ** 2).sum(-1)
-    i, j = np.unravel_index(np.argmax(d), d.shape)
-    b = np.array([bnd[i], bnd[j]], dtype=np.int64)
-    bc = np.array([[0.0, 0.0], [1.0, 0.0]])
-    res = igl.lscm(np.ascontiguousarray(ch.V), F, b, bc)
-    uv = np.asarray(res[0] if isinstance(res, tuple) else res, dtype=np.float64)
-    if not np.isfinite(uv).all():
-        raise MethodError("lscm_failed", "libigl LSCM returned NaN")
-    return uv
+    try:
+        return lscm(ch.V, ch.F)[0]
+    except UnwrapError as exc:
+        if exc.reason == "lscm_no_boundary":
+            raise MethodError("closed_chart", f"a chart of {len(ch.F)} faces has no boundary") from None
+        raise MethodError("lscm_failed", "libigl LSCM returned NaN") from None
 
 
 def slim_chart(ch: Chart, iterations: int) -> tuple[np.ndarray, bool]:

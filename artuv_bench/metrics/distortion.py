@@ -72,6 +72,16 @@ def distortion_scale_free(sigma1, sigma2, area, valid) -> float:
     return distortion(sigma1, sigma2, area, valid) / np.sqrt(r) if r > 0 else float("nan")
 
 
+def layout_distortion_scale_free(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> float:
+    """:func:`distortion_scale_free` of one layout ``uv (n, 2)`` of ``V (n, 3)``, ``F (m, 3)``."""
+    from ..geometry import triangle_areas_3d
+    from .jacobian import face_jacobians, singular_values
+
+    J, valid = face_jacobians(V[F], uv[F])
+    s1, s2, _ = singular_values(J)
+    return float(distortion_scale_free(s1, s2, triangle_areas_3d(V, F), valid))
+
+
 def conformal(sigma1, sigma2, area, valid) -> float:
     """Area-weighted mean ``sigma1 / sigma2`` (BFF's quasi-conformal error; 1 = conformal)."""
     live = _live(sigma1, sigma2, valid)

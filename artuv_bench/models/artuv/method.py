@@ -66,23 +66,14 @@ def folds(uv: np.ndarray, F: np.ndarray, reference: np.ndarray) -> bool:
     return len(overlapping_pairs(uv, F)[0]) > len(overlapping_pairs(reference, F)[0])
 
 
-def scale_free_distortion(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> float:
-    """The benchmark's scale-free ArtUV distortion of one chart layout."""
-    from ...geometry import triangle_areas_3d
-    from ...metrics.distortion import distortion_scale_free
-    from ...metrics.jacobian import face_jacobians, singular_values
-
-    J, valid = face_jacobians(V[F], uv[F])
-    s1, s2, _ = singular_values(J)
-    return float(distortion_scale_free(s1, s2, triangle_areas_3d(V, F), valid))
-
-
 def gate(V: np.ndarray, F: np.ndarray, pred: np.ndarray, init: np.ndarray, tolerance: float) -> str:
     """Which branch a chart takes: ``"refined"``, ``"fallback"`` (folds or new overlap) or ``"gated"``
     (scale-free distortion above the initialisation's by more than ``tolerance``, relative)."""
     if folds(pred, F, init):
         return "fallback"
-    d_pred, d_init = scale_free_distortion(V, F, pred), scale_free_distortion(V, F, init)
+    from ...metrics.distortion import layout_distortion_scale_free as d
+
+    d_pred, d_init = d(V, F, pred), d(V, F, init)
     if not np.isfinite(d_pred) or d_pred > d_init * (1.0 + tolerance) + 1e-12:
         return "gated"
     return "refined"
