@@ -187,7 +187,7 @@ def axis_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignment: str,
-           allow_reflection: bool) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+           allow_reflection: bool, horn=None) -> tuple[np.ndarray, np.ndarray, bool, bool]:
     """The two layouts as compared: ``(artist, unwrap, unit_frame, reflected)``.
 
     ``none``: the artist UV where the artist put it (whole-tile shifted into the unit square,
@@ -201,7 +201,8 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
     mirroring and non-uniform scale or shear: what is left is shape), both then normalised
     by the artist UV's centre and RMS radius.  Mirroring (``allow_reflection``, by winding) applies to every alignment but
     ``none``.  ``unit_frame``: render in the fixed unit-square frame rather than a frame
-    fitted around both.
+    fitted around both.  ``horn``: the Horn :func:`~artuv_bench.align.align` of the same two
+    layouts with the same ``allow_reflection``, when the caller has it (not computed again).
     """
     from ..align import normalise
     from ..geometry import orientation
@@ -210,7 +211,8 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
         raise ValueError(f"unknown score alignment {alignment!r}; choose from {ALIGNMENTS}")
     if alignment == "none":
         return unit_tile(uv_artist), unit_box(uv_unwrap), True, False
-    reflected = bool(allow_reflection and orientation(uv_unwrap, F) * orientation(uv_artist, F) < 0)
+    reflected = horn.reflected if horn is not None else \
+        bool(allow_reflection and orientation(uv_unwrap, F) * orientation(uv_artist, F) < 0)
     src = uv_unwrap * np.array([-1.0, 1.0]) if reflected else uv_unwrap
     if alignment == "box":
         return unit_box(uv_artist), unit_box(src), True, reflected
@@ -224,7 +226,7 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
         return (uv_artist - c) / r, (X @ A - c) / r, False, False
     if alignment == "axis":
         return normalise(uv_artist), axis_align(src, uv_artist), False, reflected
-    al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
+    al = horn if horn is not None else align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
     return al.target, al.source, False, al.reflected
 
 
@@ -241,7 +243,7 @@ def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: n
     if style not in SCORE_STYLES:
         raise ValueError(f"unknown score style {style!r}; choose from {SCORE_STYLES}")
     al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
-    target, source, unit, _ = placed(uv_unwrap, uv_artist, F, alignment, allow_reflection)
+    target, source, unit, _ = placed(uv_unwrap, uv_artist, F, alignment, allow_reflection, horn=al)
     if unit:
         scale = float(resolution - 2 * margin_px)
         origin = np.full(2, -margin_px / scale)
