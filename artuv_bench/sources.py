@@ -172,7 +172,7 @@ def walk_files(root: str | Path) -> list[Path]:
             dirs[:] = []
             continue
         seen.add(real)
-        dirs.sort()
+        dirs.sort()  # which of two links to one folder is kept must not depend on the file system's order
         out.extend(Path(d) / f for f in files)
     return sorted(out)
 
