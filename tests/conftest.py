@@ -1,4 +1,7 @@
+import builtins
+import io
 import os
+import socket
 from pathlib import Path
 
 import pytest
@@ -24,3 +27,30 @@ def data():
 def cfg():
     from artuv_bench.config import PIPELINES, load_config
     return load_config(PIPELINES / "artuv200k.toml")
+
+
+@pytest.fixture
+def guarded(monkeypatch):
+    """Record every file opened (by any means Python offers) and fail on any network use."""
+    opened, network = [], []
+
+    def recorder(real):
+        def wrapper(file, *a, **k):
+            if isinstance(file, (str, bytes, os.PathLike)):
+                opened.append(os.path.realpath(os.fsdecode(file)))
+            return real(file, *a, **k)
+        return wrapper
+
+    monkeypatch.setattr(builtins, "open", recorder(builtins.open))
+    monkeypatch.setattr(io, "open", recorder(io.open))  # pathlib's
+    monkeypatch.setattr(os, "open", recorder(os.open))
+
+    def refuse(*a, **k):
+        network.append(a)
+        raise AssertionError("a hostile file made the loader use the network")
+
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket.socket, "connect_ex", refuse)
+    monkeypatch.setattr(socket, "create_connection", refuse)
+    monkeypatch.setattr(socket, "getaddrinfo", refuse)
+    return opened, network

@@ -4,9 +4,7 @@ shared corpus checked against its manifest's face counts."""
 from __future__ import annotations
 
 import base64
-import builtins
 import csv
-import io
 import json
 import os
 import re
@@ -468,21 +466,10 @@ DAE_HOSTILE = {
 
 
 @pytest.fixture
-def opened(monkeypatch):
-    """Every file path opened through Python while the test runs."""
-    seen = []
-
-    def recorder(real):
-        def wrapper(file, *a, **k):
-            if isinstance(file, (str, bytes, os.PathLike)):
-                seen.append(os.path.realpath(os.fsdecode(file)))
-            return real(file, *a, **k)
-        return wrapper
-
-    monkeypatch.setattr(builtins, "open", recorder(builtins.open))
-    monkeypatch.setattr(io, "open", recorder(io.open))
-    monkeypatch.setattr(os, "open", recorder(os.open))
-    return seen
+def opened(guarded):
+    """Every file path opened through Python while the test runs (conftest's ``guarded``: the network
+    is refused too)."""
+    return guarded[0]
 
 
 @pytest.mark.parametrize("case", sorted(DAE_HOSTILE))

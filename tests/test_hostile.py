@@ -3,10 +3,7 @@
 No file outside a mesh's folder is opened, no socket is connected, and a curation or an evaluation
 over them finishes with one row per file saying why.
 """
-import builtins
-import io
 import os
-import socket
 from pathlib import Path
 
 import numpy as np
@@ -44,33 +41,6 @@ def reason_of(path: Path, **limits) -> str:
         assert exc.detail, f"{path.name}: reason {exc.reason} without a detail"
         return exc.reason
     return "ok"
-
-
-@pytest.fixture
-def guarded(monkeypatch):
-    """Record every file opened (by any means Python offers) and fail on any network use."""
-    opened, network = [], []
-
-    def recorder(real):
-        def wrapper(file, *a, **k):
-            if isinstance(file, (str, bytes, os.PathLike)):
-                opened.append(os.path.realpath(os.fsdecode(file)))
-            return real(file, *a, **k)
-        return wrapper
-
-    monkeypatch.setattr(builtins, "open", recorder(builtins.open))
-    monkeypatch.setattr(io, "open", recorder(io.open))  # pathlib's
-    monkeypatch.setattr(os, "open", recorder(os.open))
-
-    def refuse(*a, **k):
-        network.append(a)
-        raise AssertionError("a hostile file made the loader use the network")
-
-    monkeypatch.setattr(socket.socket, "connect", refuse)
-    monkeypatch.setattr(socket.socket, "connect_ex", refuse)
-    monkeypatch.setattr(socket, "create_connection", refuse)
-    monkeypatch.setattr(socket, "getaddrinfo", refuse)
-    return opened, network
 
 
 def sentinels(root: Path) -> set[str]:
