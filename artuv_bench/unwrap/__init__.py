@@ -117,17 +117,14 @@ def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterati
     if backend not in BACKENDS:
         raise ValueError(f"unknown unwrap backend {backend!r}; choose from {BACKENDS}")
     plan = schedule(iterations, tolerance, first_round)
-    if backend == "blender":
+    if backend == "blender":  # lazily, round by round: a converged chart stops the solves
         from .blender import minimum_stretch
-
-        def rounds():
-            for k in plan:
-                yield k, minimum_stretch(V, F, k)
+        rounds = ((k, minimum_stretch(V, F, k)) for k in plan)
     else:
         from .slim import slim_rounds
-        rounds = lambda: zip(plan, slim_rounds(V, F, plan))  # noqa: E731
+        rounds = zip(plan, slim_rounds(V, F, plan))
     secs, history, res = 0.0, [], None
-    for k, (uv, s) in rounds():
+    for k, (uv, s) in rounds:
         secs += s
         uv = check_uv(uv, F, backend)
         energy = sd_energy(V, F, uv)
