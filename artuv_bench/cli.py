@@ -127,6 +127,23 @@ def cmd_train(args) -> int:
         from .models.artuv.train import TrainConfig, train
         if args.pool:
             common["pool"] = args.pool
+        if args.init_from:
+            common["init_from"] = args.init_from
+        if args.val_pool is not None:
+            common["val_pool"] = args.val_pool
+        if args.augment:
+            common["augment"] = args.augment
+        if args.model_set:
+            over_m = {}
+            for kv in args.model_set:
+                k, sep, v = kv.partition("=")
+                if not sep:
+                    raise ValueError(f"--model-set {kv!r}: give KEY=VALUE, e.g. w_silhouette=0")
+                try:
+                    over_m[k.strip()] = json.loads(v)
+                except json.JSONDecodeError:
+                    over_m[k.strip()] = v
+            common["model_overrides"] = over_m
         if args.loss_shares:
             pairs = [item.partition("=") for item in args.loss_shares.split(",") if item.strip()]
             if any(not sep for _, sep, _ in pairs):
@@ -235,6 +252,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "initialisation, e.g. recon=0.5,silhouette=0.25,distortion=0.25 (default: the paper's weights)")
     t.add_argument("--pool", help="artuv: dataset (kept islands, default), scored (all scored), or "
                    "dataset+identity[:R] (kept islands plus R times as many islands Minimum Stretch already gets right)")
+    t.add_argument("--init-from", metavar="CURATED",
+                   help="artuv: take the input UVs from this curated folder's unwrap table (same source; e.g. "
+                        "a curation at Blender's 10 iterations, what --method artuv starts from)")
+    t.add_argument("--val-pool", help="artuv: pool of the validation objects' islands (default: scored, every "
+                   "island; '' for the training pool)")
+    t.add_argument("--augment", choices=["auto", "quarter", "rotation", "none"],
+                   help="artuv: augmentation (default auto: quarter turns for the canonical frame)")
+    t.add_argument("--model-set", action="append", metavar="KEY=VALUE",
+                   help="artuv: override one model/loss config value (JSON), e.g. w_silhouette=0 for the "
+                        "ablation without the silhouette loss, raster_resolution=64, frame=input; repeatable")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)
 

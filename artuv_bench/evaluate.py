@@ -62,6 +62,9 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("artuv_skipped_charts", False, "", "charts over the ArtUV size limit (initialisation kept)", "run"),
     MetricInfo("ssim_artist", True, "", "proxy: mean over charts of the SSIM between the aligned silhouette of "
                "the method's chart and the artist's (given-seams protocol, seam-respecting methods only)", "neatness"),
+    MetricInfo("ssim_artist_oriented", True, "", "orientation-aware proxy: as ssim_artist, but the method's chart "
+               "keeps the orientation it was returned in, up to a quarter turn (and mirroring): an island "
+               "turned by any other angle than the artist's scores lower", "neatness"),
     MetricInfo("l1_artist", False, "", "proxy: mean over charts of the aligned L1 to the artist UV", "neatness"),
 ]}
 ALL_METRICS = {**METRICS, **RUN_METRICS}
@@ -96,12 +99,14 @@ class EvalConfig:
                 "protocol": self.benchmark.protocol, "seams": self.seams, "pack": pk.as_dict()}
 
 
-def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, float]:
-    """Mean over charts (3+ faces) of SSIM and aligned L1 between the method's and the artist's chart UVs."""
+def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, float, float]:
+    """Mean over charts (3+ faces) of SSIM (any rotation removed), aligned L1, and SSIM with the
+    orientation kept up to a quarter turn (``alignment="quarter"``), between the method's and the
+    artist's chart UVs."""
     from .curate.score import ssim_score
     from .methods.charts import split_charts
 
-    ssims, l1s = [], []
+    ssims, l1s, oriented = [], [], []
     for ch in split_charts(artist, seams):
         if len(ch.faces) < 3:
             continue
@@ -114,7 +119,12 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
         s = ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128)
         ssims.append(s["ssim"])
         l1s.append(s["l1_aligned"])
-    return (float(np.mean(ssims)) if ssims else float("nan"), float(np.mean(l1s)) if l1s else float("nan"))
+        oriented.append(ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128,
+                                   alignment="quarter")["ssim"])
+
+    def mean(x):
+        return float(np.mean(x)) if x else float("nan")
+    return mean(ssims), mean(l1s), mean(oriented)
 
 
 def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
@@ -126,7 +136,8 @@ def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, flo
     values.pop("distortion")
     values.update(compute_metrics(packed, names=list(PACKED)))
     if artist is not None and seams is not None:
-        values["ssim_artist"], values["l1_artist"] = artist_similarity(artist, raw, seams)
+        values["ssim_artist"], values["l1_artist"], values["ssim_artist_oriented"] = \
+            artist_similarity(artist, raw, seams)
     return values
 
 

@@ -29,7 +29,7 @@ import pandas as pd
 COLUMNS = {
     "fam": ["distortion", "distortion_scale_free", "runtime_s", "fragments", "conformal", "flipped_pct",
             "overlap_pct", "utilization", "seam_length", "rectangularity"],
-    "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "l1_artist", "rectangularity",
+    "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "ssim_artist_oriented", "l1_artist", "rectangularity",
               "boundary_axis_alignment", "flipped_pct", "overlap_pct", "conformal", "fragments", "runtime_s"],
 }
 DEFAULT_COLUMNS = ["distortion", "distortion_scale_free", "utilization", "fragments", "runtime_s"]
@@ -174,7 +174,7 @@ def _direction(m: str) -> str:
 
 #: (method, its initialisation): a refining method is also shown paired against what it starts from
 PAIRS = [("artuv", "blender-minstretch")]
-PAIR_METRICS = ["ssim_artist", "l1_artist", "distortion", "distortion_scale_free", "flipped_pct", "overlap_pct",
+PAIR_METRICS = ["ssim_artist", "ssim_artist_oriented", "l1_artist", "distortion", "distortion_scale_free", "flipped_pct", "overlap_pct",
                 "utilization", "runtime_s"]
 
 

@@ -236,7 +236,7 @@ def test_training_excludes_test_objects(tmp_path, monkeypatch):
 def _train(cur, out, steps, **kw):
     from artuv_bench.models.artuv.train import TrainConfig, train
     return train(TrainConfig(data=str(cur), out=str(out), steps=steps, batch_size=2, val_fraction=0.3, val_every=2,
-                             ckpt_every=2, progress=False, warmup=2, model_overrides=TINY, **kw))
+                             ckpt_every=2, progress=False, warmup=2, model_overrides=TINY, **{"val_pool": "", **kw}))
 
 
 def test_training_resumes_to_the_same_state(tmp_path, monkeypatch):

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from ..align import align
+from ..align import align, box_angle, quarter_turn_nearest  # noqa: F401  (box_angle: also imported from here)
 from ..render import frame, render_uv
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 from .split import island_arrays
@@ -121,7 +121,7 @@ def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float
     return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
 
 
-ALIGNMENTS = ("none", "box", "translate_scale", "axis", "rotate", "affine")
+ALIGNMENTS = ("none", "box", "translate_scale", "quarter", "axis", "rotate", "affine")
 SCORE_STYLES = ("silhouette", "normals", "both")
 
 
@@ -143,27 +143,6 @@ def unit_box(uv: np.ndarray) -> np.ndarray:
     return (uv - lo) / side + (1.0 - (hi - lo) / side) / 2
 
 
-def box_angle(P: np.ndarray) -> float:
-    """Rotation (radians) that makes ``P``'s minimum-area bounding rectangle axis-aligned.
-
-    The rectangle has a side on an edge of the convex hull (rotating calipers): every hull
-    edge direction is tried.  Collinear or tiny point sets give 0.
-    """
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = P[ConvexHull(P).vertices]
-    except (QhullError, ValueError):
-        return 0.0
-    d = np.roll(hull, -1, axis=0) - hull
-    theta = np.arctan2(d[:, 1], d[:, 0])
-    c, s = np.cos(theta), np.sin(theta)
-    x = hull[:, 0][None] * c[:, None] + hull[:, 1][None] * s[:, None]   # coordinates along each edge
-    y = -hull[:, 0][None] * s[:, None] + hull[:, 1][None] * c[:, None]
-    area = np.ptp(x, axis=1) * np.ptp(y, axis=1)
-    return float(-theta[int(np.argmin(area))])
-
-
 def axis_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Normalised ``source`` turned to its box's axes, then by the quarter turn closest to ``target``.
 
@@ -174,16 +153,7 @@ def axis_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     from ..align import normalise
 
     Q, P = normalise(source), normalise(target)
-    base = box_angle(Q)
-    best, err = Q, np.inf
-    for k in range(4):
-        t = base + k * np.pi / 2
-        R = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
-        cand = Q @ R.T
-        e = float(((cand - P) ** 2).sum())
-        if e < err:
-            best, err = cand, e
-    return best
+    return quarter_turn_nearest(Q, P, box_angle(Q))
 
 
 def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignment: str,
@@ -194,7 +164,9 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
     :func:`unit_tile`) and the unwrap as its backend placed it in the unit square (fitted to
     the square by its box, which is what Blender's own packing does to one island);
     ``box``: each layout fitted to the unit square by its own box; ``translate_scale``:
-    both centred and scaled to RMS radius 1; ``axis``: then the unwrap turned to its
+    both centred and scaled to RMS radius 1; ``quarter``: then the unwrap turned by the quarter
+    turn closest to the artist's, and no other angle (the orientation as returned counts, up to
+    the four orientations of the same box: the orientation-aware artist proxy); ``axis``: then the unwrap turned to its
     minimum-area box's axes and by the quarter turn closest to the artist's
     (:func:`axis_align`); ``rotate``: instead rotated onto the artist UV by any angle (Horn);
     ``affine``: the least-squares affine map of the unwrap onto the artist UV (any rotation,
@@ -226,6 +198,9 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
         return (uv_artist - c) / r, (X @ A - c) / r, False, False
     if alignment == "axis":
         return normalise(uv_artist), axis_align(src, uv_artist), False, reflected
+    if alignment == "quarter":
+        P = normalise(uv_artist)
+        return P, quarter_turn_nearest(normalise(src), P), False, reflected
     al = horn if horn is not None else align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
     return al.target, al.source, False, al.reflected
 

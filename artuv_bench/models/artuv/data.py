@@ -44,7 +44,8 @@ def _read(folder: Path, columns=None):
     return ds.dataset(str(folder), format="parquet").to_table(columns=columns).to_pandas()
 
 
-def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, pool: str = "dataset") -> list[Island]:
+def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, pool: str = "dataset",
+                 init_from: str | Path | None = None) -> list[Island]:
     """Islands of a curated folder, test objects removed; sorted by island id (deterministic).
 
     ``pool``: ``dataset`` (the kept islands, the paper's recipe), ``scored`` (every
@@ -54,6 +55,12 @@ def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, po
     scores at least ``IDENTITY_MIN_SSIM`` against the artist UV (the target is the artist
     UV, which equals its input up to the score's tolerance), chosen by the sha256 of their id,
     so the network also learns to leave a good layout alone.
+
+    ``init_from``: another curated folder of the same source whose ``unwrap/`` table gives
+    the network's input ``Q_i`` instead of this folder's (for example the same islands
+    unwrapped with Blender's 10 iterations, the setting ``--method artuv`` starts from, while
+    the selection comes from a converged curation).  Islands without an ``ok`` unwrap there
+    are left out.
     """
     from ...benchmarks import artuv_test_objects
 
@@ -82,6 +89,10 @@ def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, po
                  unw.at[i, "uv_unwrap"]) for i in sorted(ok)]
     else:
         raise ValueError(f"unknown pool {pool!r}; choose 'dataset', 'scored' or 'dataset+identity[:R]'")
+    if init_from is not None:
+        other = _read(Path(init_from) / "unwrap", ["island_id", "status", "uv_unwrap"])
+        other = other[other["status"] == "ok"].set_index("island_id")["uv_unwrap"]
+        rows = [(i, o, v, f, uv, other[i]) for i, o, v, f, uv, _ in rows if i in other.index]
     out = []
     for iid, oid, v, f, uv, q in rows:
         s = sha.get(oid, "")
@@ -104,19 +115,19 @@ def split_train_val(islands: list[Island], val_fraction: float = 0.1, salt: str 
     return train, val
 
 
-def to_graph(V, F, uv_init, uv_artist=None):
+def to_graph(V, F, uv_init, uv_artist=None, frame: str = "input"):
     """A ``torch_geometric.data.Data`` of one island (``y`` only when the artist UV is given)."""
     import torch
     from torch_geometric.data import Data
 
-    f = island_features(V, F, uv_init)
+    f = island_features(V, F, uv_init, frame)
     t = torch.from_numpy
     d = Data(uv0=t(f.uv0), pos=t(f.pos), normal=t(f.normal), curv=t(f.curv), deg=t(f.deg),
              edge_index=t(f.edge_index), face=t(np.ascontiguousarray(f.faces.T)),
              face_minv=t(f.face_minv), face_area=t(f.face_area),
              n_faces=torch.tensor([len(F)]), num_nodes=len(V))
     if uv_artist is not None:
-        y = aligned_target(uv_init, uv_artist, F)
+        y = aligned_target(uv_init, uv_artist, F, frame)
         d.y = t(y.astype(np.float32))
     return d, f
 

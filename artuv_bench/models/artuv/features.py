@@ -20,6 +20,13 @@ UV Jacobian is ``[u1-u0, u2-u0] @ minv``) and the 3D area.
 
 Winding: the network always sees a counter-clockwise ``Q_i`` (a clockwise one is
 mirrored in ``u`` first, and the prediction mirrored back; :func:`canonical_uv`).
+
+Frame (``frame``): ``"canonical"`` (models since ``small-5``) also turns ``Q_i`` into its
+canonical orientation (:func:`artuv_bench.align.canonical_angle`: minimum-area rectangle
+axis-aligned, long side along ``u``, fixed rules for the remaining quarter turns), the same
+rule in training and at inference, and the target stays in the artist's orientation up to a
+quarter turn (:func:`aligned_target`), so the artist's choice of angle is learnable.
+``"input"`` (the models before) keeps ``Q_i``'s orientation and Horn-rotates the target into it.
 """
 from __future__ import annotations
 
@@ -27,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...align import horn_rotation
+from ...align import canonical_angle, horn_rotation, quarter_turn_nearest, rotation
 from ...geometry import signed_areas_2d, triangle_areas_3d
 
 
@@ -45,6 +52,10 @@ class IslandFeatures:
     uv_center: np.ndarray  # (2,) and uv_scale: to map predictions back to Q_i's frame
     uv_scale: float
     mirrored: bool
+    uv_rotation: float = 0.0  # the canonical turn applied after mirroring, centring and scaling
+
+
+FRAMES = ("input", "canonical")
 
 
 def uv_area(UV: np.ndarray, F: np.ndarray) -> float:
@@ -66,8 +77,13 @@ def canonical_uv(UV: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return (UV - c) / s, c, s, mirrored
 
 
-def uncanonical_uv(uv: np.ndarray, centre: np.ndarray, scale: float, mirrored: bool) -> np.ndarray:
-    out = np.asarray(uv, np.float64) * scale + centre
+def uncanonical_uv(uv: np.ndarray, centre: np.ndarray, scale: float, mirrored: bool, turn: float = 0.0) -> np.ndarray:
+    """Back from the network's frame: undo ``turn`` (pass 0 to keep the canonical orientation),
+    the scale, the centring and the mirroring."""
+    uv = np.asarray(uv, np.float64)
+    if turn:
+        uv = uv @ rotation(-turn).T
+    out = uv * scale + centre
     return out * np.array([-1.0, 1.0]) if mirrored else out
 
 
@@ -127,13 +143,25 @@ def curvature(V: np.ndarray, F: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.clip(np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0), -10.0, 10.0)
 
 
-def island_features(V: np.ndarray, F: np.ndarray, Q_i: np.ndarray) -> IslandFeatures:
+def canonical_input(Q_i: np.ndarray, F: np.ndarray, frame: str = "input"):
+    """``(uv, centre, scale, mirrored, turn)``: :func:`canonical_uv`, then the canonical turn when
+    ``frame == "canonical"`` (``turn`` 0 otherwise)."""
+    if frame not in FRAMES:
+        raise ValueError(f"unknown frame {frame!r}; choose from {FRAMES}")
+    uv, c, s, mirrored = canonical_uv(Q_i, F)
+    t = canonical_angle(uv) if frame == "canonical" else 0.0
+    if t:
+        uv = uv @ rotation(t).T
+    return uv, c, s, mirrored, t
+
+
+def island_features(V: np.ndarray, F: np.ndarray, Q_i: np.ndarray, frame: str = "input") -> IslandFeatures:
     """Network inputs of one island; ``V (n,3)``, ``F (m,3)`` local indices, ``Q_i (n,2)``."""
     import igl
 
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
-    uv, c, s, mirrored = canonical_uv(Q_i, F)
+    uv, c, s, mirrored, turn = canonical_input(Q_i, F, frame)
     A = triangle_areas_3d(V, F).sum()
     pos = (V - V.mean(axis=0)) / (np.sqrt(A) if A > 0 else 1.0)
     with np.errstate(all="ignore"):
@@ -145,20 +173,26 @@ def island_features(V: np.ndarray, F: np.ndarray, Q_i: np.ndarray) -> IslandFeat
     f32 = np.float32
     return IslandFeatures(uv.astype(f32), pos.astype(f32), N.astype(f32), curvature(pos, F, N).astype(f32),
                           deg.astype(f32), np.concatenate([E.T, E.T[::-1]], axis=1).astype(np.int64), F,
-                          minv.astype(f32), area.astype(f32), c, s, mirrored)
+                          minv.astype(f32), area.astype(f32), c, s, mirrored, turn)
 
 
-def aligned_target(Q_i: np.ndarray, Q_gt: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """The artist UV in the canonical frame of ``Q_i`` (the training target), ``(n, 2)``.
+def aligned_target(Q_i: np.ndarray, Q_gt: np.ndarray, F: np.ndarray, frame: str = "input") -> np.ndarray:
+    """The training target: the artist UV, counter-clockwise, centred, area 1, ``(n, 2)``.
 
-    Both are made counter-clockwise (a mirrored artist island is mirrored back), centred
-    and scaled to area 1; then Horn's rotation aligns ``Q_i`` to the artist UV
-    (``W = sum q p^T = U S V^T``, ``R = U diag(1, sign det) V^T``), and the inverse
-    rotation brings the artist UV into ``Q_i``'s frame.  This is the paper's alignment
-    expressed in the input's frame, so the model never has to guess the artist's
-    arbitrary atlas rotation at inference.
+    ``frame = "input"``: Horn's rotation aligns ``Q_i`` to the artist UV
+    (``W = sum q p^T = U S V^T``, ``R = U diag(1, sign det) V^T``), and the inverse rotation
+    brings the artist UV into ``Q_i``'s frame: the paper's alignment expressed in the input's
+    frame; the artist's angle is thrown away.
+
+    ``frame = "canonical"``: the artist UV keeps its own orientation up to a quarter turn: of
+    its four quarter turns, the one closest (L2) to the canonical input.  An axis-aligned
+    artist island stays axis-aligned, and an angle the artist chose is kept; only which of
+    the four sides points up is taken from the input, because nothing the network sees can
+    say it (and an L1 target that could be any of four turns would teach their average).
     """
-    q, *_ = canonical_uv(Q_i, F)
+    q, *_ = canonical_input(Q_i, F, frame)
     p, *_ = canonical_uv(Q_gt, F)
+    if frame == "canonical":
+        return quarter_turn_nearest(p, q)
     R = horn_rotation(q, p)       # R q ~ p
     return p @ R                 # R^T p, row vectors: back into q's frame

@@ -32,16 +32,22 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent.parent / "data" / "mode
 
 def predict_charts(net, charts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], batch_size: int = 32,
                    device: str = "cpu") -> list[np.ndarray]:
-    """``Q_pred`` in each chart's own frame for ``charts = [(V, F, Q_i), ...]``."""
+    """``Q_pred`` for ``charts = [(V, F, Q_i), ...]``, at ``Q_i``'s place, scale and winding.
+
+    A network of the ``input`` frame answers in ``Q_i``'s orientation; one of the ``canonical``
+    frame answers in the orientation it predicts (the artist's, up to a quarter turn), which is
+    kept: that orientation is part of the prediction.
+    """
     import torch
 
     from .data import collate, to_graph
     from .features import uncanonical_uv
 
+    frame = getattr(getattr(net, "cfg", None), "frame", "input")
     out: list[np.ndarray] = []
     with torch.no_grad():
         for i in range(0, len(charts), batch_size):
-            built = [to_graph(V, F, Q) for V, F, Q in charts[i:i + batch_size]]
+            built = [to_graph(V, F, Q, frame=frame) for V, F, Q in charts[i:i + batch_size]]
             b = collate([g for g, _ in built]).to(device)
             pred = net(b).double().cpu().numpy()
             for k, (_, f) in enumerate(built):

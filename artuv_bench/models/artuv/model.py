@@ -51,16 +51,19 @@ class ArtUVConfig:
     w_overlap: float = 0.01
     raster_resolution: int = 32
     raster_sigma_px: float = 0.5
+    #: the input's frame (``features.FRAMES``): "canonical" for the named configs since small-5;
+    #: the default "input" is what a checkpoint without the field was trained with
+    frame: str = "input"
 
     @classmethod
     def paper(cls) -> "ArtUVConfig":
         return cls(name="paper", branch_dims={"uv0": 128, "pos": 62, "normal": 32, "curv": 32, "deg": 32},
                    res_blocks=2, sage_layers=5, width=512, enc_layers=8, heads=8, dec_layers=2, ff_mult=4,
-                   raster_resolution=64)
+                   raster_resolution=64, frame="canonical")
 
     @classmethod
     def small(cls) -> "ArtUVConfig":
-        return cls()
+        return cls(frame="canonical")
 
     @classmethod
     def named(cls, name: str) -> "ArtUVConfig":

@@ -31,7 +31,11 @@ from .model import ArtUVConfig, ArtUVNet
 FORMAT = "artuv-bench/artuv-model"
 LOG_FIELDS = ["step", "epoch", "total", "recon", "silhouette", "distortion", "overlap", "flips", "lr", "seconds"]
 VAL_FIELDS = ["step", "total", "recon", "silhouette", "distortion", "overlap", "flips",
-              "init_total", "init_recon", "init_silhouette", "init_distortion", "init_flips"]
+              "init_total", "init_recon", "init_silhouette", "init_distortion", "init_flips", "better", "worse"]
+#: an island counts as better (worse) on validation when the network's L1 to the artist UV is
+#: below (above) the initialisation's by more than this share
+BETTER_MARGIN = 0.01
+AUGMENTS = ("auto", "quarter", "rotation", "none")
 
 
 @dataclass
@@ -49,7 +53,17 @@ class TrainConfig:
     val_every: int = 100
     ckpt_every: int = 250
     pool: str = "dataset"
-    augment_rotation: bool = True
+    #: another curated folder whose unwrap table gives the inputs (load_islands' ``init_from``)
+    init_from: str = ""
+    #: validation islands: the validation objects' islands of this pool (default ``scored``: every
+    #: island, the distribution the method meets), at most ``val_max`` of them (by hash of id)
+    val_pool: str = "scored"
+    val_max: int = 1000
+    augment_rotation: bool = True     # False: no augmentation at all
+    #: ``quarter``: a random quarter turn of input and target (what the canonical frame leaves
+    #: unstable: near-square boxes, near-symmetric shapes); ``rotation``: any angle (frame "input");
+    #: ``auto``: quarter for the canonical frame, rotation for the input frame
+    augment: str = "auto"
     grad_clip: float = 1.0
     device: str = "auto"
     progress: bool = True
@@ -159,24 +173,56 @@ def _init_terms(graphs, mcfg, device, batch_size=32) -> dict:
     return {k: v / max(1, n) for k, v in sums.items()}
 
 
+def _input_iterations(curated, islands) -> dict:
+    """How many Minimum Stretch iterations the inputs had (the unwrap table's ``iterations``)."""
+    import pyarrow.dataset as ds
+
+    try:
+        t = ds.dataset(str(Path(curated) / "unwrap"), format="parquet").to_table(
+            columns=["island_id", "iterations"]).to_pandas().set_index("island_id")["iterations"]
+    except Exception:  # an older curation without the column
+        return {}
+    it = t.reindex([i.island_id for i in islands]).dropna().to_numpy()
+    if not len(it):
+        return {}
+    return {"min": int(it.min()), "median": float(np.median(it)), "max": int(it.max())}
+
+
+def per_island_l1(pred, y, batch, n: int):
+    """Mean per-vertex L1 of ``pred - y`` per island ``(n,)``."""
+    import torch
+
+    d = (pred - y).abs().sum(dim=-1)
+    s = torch.zeros(n, dtype=d.dtype, device=d.device).index_add_(0, batch, d)
+    c = torch.zeros(n, dtype=d.dtype, device=d.device).index_add_(0, batch, torch.ones_like(d))
+    return s / c.clamp(min=1)
+
+
 def _evaluate(net, graphs, mcfg, device, batch_size=32) -> dict:
+    """Validation losses of the network and of the initialisation, and the shares of islands the
+    network brings closer to (``better``) or further from (``worse``) the artist UV."""
     import torch
 
     from .data import collate
     from .losses import batch_losses
 
-    sums: dict[str, float] = {}
+    sums: dict[str, float] = {"better": 0.0, "worse": 0.0}
     n = 0
     net.eval()
     with torch.no_grad():
         for i in range(0, len(graphs), batch_size):
             b = collate(graphs[i:i + batch_size]).to(device)
-            for prefix, pred in (("", net(b)), ("init_", b.uv0)):
-                L = batch_losses(pred, b, mcfg)
+            pred = net(b)
+            for prefix, p in (("", pred), ("init_", b.uv0)):
+                L = batch_losses(p, b, mcfg)
                 k = b.num_graphs
                 for name, v in L.items():
                     w = 1 if name == "flips" else k
                     sums[prefix + name] = sums.get(prefix + name, 0.0) + float(v) * w
+            e_net = per_island_l1(pred, b.y, b.batch, b.num_graphs)
+            e_init = per_island_l1(b.uv0, b.y, b.batch, b.num_graphs)
+            sums["better"] += float((e_net < e_init * (1 - BETTER_MARGIN)).sum())
+            sums["worse"] += float((e_net > e_init * (1 + BETTER_MARGIN)).sum())
             n += b.num_graphs
     net.train()
     return {k: (v if k.endswith("flips") else v / max(1, n)) for k, v in sums.items()}
@@ -194,15 +240,33 @@ def train(cfg: TrainConfig) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     device = pick_device(cfg.device)
+    unknown = set(cfg.model_overrides) - set(ArtUVConfig.__dataclass_fields__)
+    if unknown:
+        raise ValueError(f"unknown ArtUV config keys {sorted(unknown)}; "
+                         f"known: {sorted(ArtUVConfig.__dataclass_fields__)}")
     mcfg = ArtUVConfig.from_dict({**ArtUVConfig.named(cfg.model).as_dict(), **cfg.model_overrides})
 
-    islands = load_islands(cfg.data, pool=cfg.pool)
+    if cfg.augment not in AUGMENTS:
+        raise ValueError(f"unknown augment {cfg.augment!r}; choose from {AUGMENTS}")
+    augment = "none" if not cfg.augment_rotation else cfg.augment
+    if augment == "auto":
+        augment = "quarter" if mcfg.frame == "canonical" else "rotation"
+    init_from = cfg.init_from or None
+    islands = load_islands(cfg.data, pool=cfg.pool, init_from=init_from)
     if not islands:
         raise ValueError(f"no training islands in {cfg.data} (after excluding the artuv test objects)")
     train_isl, val_isl = split_train_val(islands, cfg.val_fraction)
-    graphs = [to_graph(i.V, i.F, i.uv_init, i.uv_artist)[0] for i in train_isl]
-    val_graphs = [to_graph(i.V, i.F, i.uv_init, i.uv_artist)[0] for i in val_isl]
-    data_fp = fingerprint([i.island_id for i in islands], cfg.pool)
+    if cfg.val_pool and cfg.val_pool != cfg.pool:
+        _, val_isl = split_train_val(load_islands(cfg.data, pool=cfg.val_pool, init_from=init_from),
+                                     cfg.val_fraction)
+    if cfg.val_max and len(val_isl) > cfg.val_max:
+        import hashlib
+        val_isl = sorted(sorted(val_isl, key=lambda i: hashlib.sha256(i.island_id.encode()).hexdigest())
+                         [:cfg.val_max], key=lambda i: i.island_id)
+    graphs = [to_graph(i.V, i.F, i.uv_init, i.uv_artist, mcfg.frame)[0] for i in train_isl]
+    val_graphs = [to_graph(i.V, i.F, i.uv_init, i.uv_artist, mcfg.frame)[0] for i in val_isl]
+    data_fp = fingerprint([i.island_id for i in islands], cfg.pool, str(init_from or ""),
+                          [i.island_id for i in val_isl])
     sizes = np.array([g.num_nodes for g in graphs])
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
@@ -253,8 +317,12 @@ def train(cfg: TrainConfig) -> dict:
         t0 = time.perf_counter()
         epoch, idx = batch_indices(len(graphs), cfg.batch_size, cfg.seed, step, sizes)
         rng = np.random.default_rng([cfg.seed, step])
-        batch = [rotate(graphs[i], float(rng.uniform(0, 2 * np.pi))) if cfg.augment_rotation else graphs[i]
-                 for i in idx]
+        if augment == "rotation":
+            batch = [rotate(graphs[i], float(rng.uniform(0, 2 * np.pi))) for i in idx]
+        elif augment == "quarter":
+            batch = [rotate(graphs[i], float(rng.integers(4)) * np.pi / 2) for i in idx]
+        else:
+            batch = [graphs[i] for i in idx]
         b = collate(batch).to(device)
         for g in opt.param_groups:
             g["lr"] = _lr(step, cfg)
@@ -293,6 +361,8 @@ def train(cfg: TrainConfig) -> dict:
         "n_train_objects": len({i.object_sha256 for i in train_isl}),
         "n_val_objects": len({i.object_sha256 for i in val_isl}),
         "excluded_test_objects": "every artuv benchmark test object (asserted in data.load_islands)",
+        "frame": mcfg.frame, "augment": augment, "init_from": str(init_from or ""),
+        "input_iterations": _input_iterations(init_from or cfg.data, islands),
         "seconds_this_session": time.perf_counter() - t_start,
         "loss_terms_at_init": init,
         "loss_shares_at_init": {"configured_weights": shares_configured, "used_weights": shares_used,
