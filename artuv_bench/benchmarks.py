@@ -126,8 +126,42 @@ def artuv_test_objects(n: int = 100) -> set[str]:
     return {r["sha256"] for r in artuv_split(_artist_rows(), n)}
 
 
+#: realistic test meshes at most this heavy (evaluation time; the corpus median is about 1,000 faces)
+REAL_MAX_FACES = 20000
+
+
+def _realistic_rows() -> list[dict]:
+    """The realistic corpus's meshes whose every primitive has UVs, at most :data:`REAL_MAX_FACES` faces."""
+    with resources.files("artuv_bench.data").joinpath("realistic_manifest.csv").open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    return [r for r in rows if r["role"] == "mesh" and r["uv_loaded"] == "all"
+            and 0 < int(r["faces"] or 0) <= REAL_MAX_FACES]
+
+
+def artuv_real(n: int = 40) -> Benchmark:
+    """The realistic tier: ``n`` realistic artist models (furniture, props, buildings, vehicles)."""
+    chosen = artuv_split(_realistic_rows(), n)
+    meshes = tuple(BenchmarkMesh(r["object"].replace("/", "__"), r["file"], r["sha256"], r["license"])
+                   for r in sorted(chosen, key=lambda r: r["object"]))
+    return Benchmark(
+        "artuv-real", f"1-n{n}", "given_seams", "distortion_scale_free", meshes,
+        f"{n} realistic artist-UV models (at most {REAL_MAX_FACES} faces, UVs on every primitive) chosen by a "
+        "salted content hash; the artist's UV islands are the charts",
+        packer="xatlas", reported_metrics=(), extra={"split_salt": SPLIT_SALT, "max_faces": REAL_MAX_FACES})
+
+
+def artuv_real_test_objects(n: int = 40) -> set[str]:
+    """sha256 of every artuv-real test object."""
+    return {r["sha256"] for r in artuv_split(_realistic_rows(), n)}
+
+
+def all_test_objects() -> set[str]:
+    """sha256 of the test objects of every benchmark with a held-out split (what training excludes)."""
+    return artuv_test_objects() | artuv_real_test_objects()
+
+
 #: benchmarks with a held-out test split of artist objects, by name
-TEST_SPLITS = {"artuv": artuv_test_objects}
+TEST_SPLITS = {"artuv": artuv_test_objects, "artuv-real": artuv_real_test_objects}
 
 
 def excluded_objects(names) -> dict[str, str]:
@@ -155,7 +189,7 @@ def custom(folder: str | Path, protocol: str = "full", name: str = "custom") -> 
                      packer="xatlas")
 
 
-BENCHMARKS = {"fam": fam, "artuv": artuv}
+BENCHMARKS = {"fam": fam, "artuv": artuv, "artuv-real": artuv_real}
 
 
 def get_benchmark(name: str, **kw) -> Benchmark:

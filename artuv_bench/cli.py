@@ -75,7 +75,7 @@ def cmd_evaluate(args) -> int:
             raise ValueError("--benchmark custom needs --folder DIR")
         bench = custom(args.folder, protocol=args.protocol or "full")
     else:
-        bench = get_benchmark(args.benchmark, **({"n": args.n} if args.benchmark == "artuv" and args.n else {}))
+        bench = get_benchmark(args.benchmark, **({"n": args.n} if args.benchmark != "fam" and args.n else {}))
     options = {}
     if args.weights:
         options["weights"] = str(Path(args.weights).resolve())
@@ -113,9 +113,9 @@ def cmd_benchmarks(args) -> int:
     from .benchmarks import BENCHMARKS
     for name, make in BENCHMARKS.items():
         b = make()
-        print(f"{b.name:<8} v{b.version:<8} {b.protocol:<12} {len(b.meshes):>4} meshes  main: {b.main_metric:<12} "
+        print(f"{b.name:<10} v{b.version:<8} {b.protocol:<12} {len(b.meshes):>4} meshes  main: {b.main_metric:<12} "
               f"packer: {b.packer:<16} {b.description}")
-    print("custom   (any folder: --benchmark custom --folder DIR [--protocol full|given_seams])")
+    print("custom     (any folder: --benchmark custom --folder DIR [--protocol full|given_seams])")
     return 0
 
 
@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", help="run an unwrapper on a benchmark and write results")
     e.add_argument("--method", required=True, help="built-in name, plugin name, 'module:factory', or 'cmd'")
-    e.add_argument("--benchmark", required=True, choices=["fam", "artuv", "custom"])
+    e.add_argument("--benchmark", required=True, choices=["fam", "artuv", "artuv-real", "custom"])
     e.add_argument("--out", default="results", help="results folder (default: results/)")
     e.add_argument("--data", help="data root (default: $ARTUV_BENCH_DATA)")
     e.add_argument("--jobs", type=int, default=1, help="meshes evaluated at once")

@@ -62,10 +62,10 @@ def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, po
     the selection comes from a converged curation).  Islands without an ``ok`` unwrap there
     are left out.
     """
-    from ...benchmarks import artuv_test_objects
+    from ...benchmarks import all_test_objects
 
     curated = Path(curated)
-    test = artuv_test_objects() if exclude_sha256 is None else set(exclude_sha256)
+    test = all_test_objects() if exclude_sha256 is None else set(exclude_sha256)
     ingest = _read(curated / "ingest", ["object_id", "sha256"])
     sha = dict(zip(ingest["object_id"], ingest["sha256"]))
     if pool == "dataset":

@@ -6,7 +6,7 @@ Data
     seams are the boundaries of its UV islands on the welded mesh
     (:func:`artuv_bench.methods.charts.uv_seams`).  Objects without UVs on every primitive, or
     whose file cannot be found or read, are skipped and counted in ``run.json``.  Every object of
-    the artuv benchmark's test split (:func:`artuv_bench.benchmarks.artuv_test_objects`, by
+    the test split of every benchmark (:func:`artuv_bench.benchmarks.all_test_objects`, by
     sha256) is excluded, and :func:`load_objects` asserts that none is left
     (:class:`TestObjectLeak`).  Train and validation are split by object (a salted hash of the
     sha256).  The welded meshes and seams are loaded once per run and kept in memory.
@@ -205,7 +205,7 @@ def load_objects(curated: str | Path, exclude_sha256: set[str] | None = None) ->
         raise FileNotFoundError(f"{folder} not found: is this a curated folder (artuv-bench curate --out ...)?")
     table = ds.dataset(str(folder), format="parquet").to_table(
         columns=["object_id", "path", "sha256", "status"]).to_pandas()
-    test = benchmarks.artuv_test_objects() if exclude_sha256 is None else set(exclude_sha256)
+    test = benchmarks.all_test_objects() if exclude_sha256 is None else set(exclude_sha256)
     stats = {"ingest_rows": len(table), "ingest_ok": 0, "excluded_test_objects": 0, "skipped": {}}
     out: list[SeamObject] = []
     seen: set[str] = set()
