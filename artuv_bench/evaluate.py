@@ -194,7 +194,8 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
     values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"])
     values.update({k: v for k, v in (res.get("stats") or {}).items() if k in RUN_METRICS})  # declared method stats
     np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", UV=arrays["UV"], FUV=arrays["FUV"], UV_packed=packed_uv,
-                        FUV_packed=packed_fuv, seams=arrays["seams"])
+                        FUV_packed=packed_fuv, seams=arrays["seams"],
+                        **{k: v for k, v in arrays.items() if k.startswith("chart_")})  # per-chart records
     rows = [{**base, "metric": k, "value": float(v), "status": "ok", "reason": "", "detail": "",
              "seam_provider": res["seam_provider"]} for k, v in values.items()]
     write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)

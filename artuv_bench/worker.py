@@ -119,8 +119,11 @@ def run_task(task: dict) -> dict:
         raise MethodError("bad_output", "UV indices out of range")
     if not np.isfinite(UV).all():
         raise MethodError("nan_uv", f"{int((~np.isfinite(UV)).any(axis=1).sum())} UVs are NaN or Inf")
+    # a method may record something per chart (``per_chart``: name -> array, e.g. the ArtUV branch taken)
+    per_chart = {f"chart_{k}": np.asarray(v) for k, v in (getattr(method, "per_chart", None) or {}).items()
+                 if np.asarray(v).dtype.kind in "biufU"}
     np.savez_compressed(task["out"], UV=UV, FUV=FUV,
-                        seams=labels if labels is not None else np.zeros((0, 2), np.int64))
+                        seams=labels if labels is not None else np.zeros((0, 2), np.int64), **per_chart)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {"ok": True, "seconds": seconds, "cpu_seconds": cpu, "seam_seconds": seam_seconds,
             "seam_provider": provider, "peak_memory_mb": peak, "containment": containment["mechanism"],

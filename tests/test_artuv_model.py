@@ -328,6 +328,10 @@ def test_artuv_method_refines_each_chart(tmp_path, monkeypatch):
     assert out.UV.shape[1] == 2 and out.FUV.shape == mesh.F.shape and np.isfinite(out.UV).all()
     assert sum(m.stats[k] for k in ("artuv_refined_charts", "artuv_fallback_charts", "artuv_gated_charts")) == 2.0
     assert m.stats["artuv_small_charts"] == m.stats["artuv_skipped_charts"] == 0.0
+    # the branch of every chart is recorded, in split_charts order, and agrees with the counts
+    b = m.per_chart["branch"]
+    assert len(b) == 2 and all(sum(b == k) == m.stats[f"artuv_{k}_charts"] for k in ("refined", "fallback", "gated"))
+    assert list(m.per_chart["vertices"]) == [15, 15]
     # a prediction no more distorted than the initialisation (a similarity of it) is kept
     turn = np.array([[0.0, -1.0], [1.0, 0.0]])
     monkeypatch.setattr(M, "predict_charts", lambda net, charts, **kw: [3 * Q @ turn.T for _, _, Q in charts])
@@ -469,3 +473,24 @@ def test_loss_weights_calibrate_to_the_requested_shares_at_initialisation():
     assert calibrate_weights(terms, {}, mcfg) == {}
     with pytest.raises(ValueError, match="unknown loss terms"):
         calibrate_weights(terms, {"beauty": 1.0}, mcfg)
+
+
+def test_evaluation_saves_the_branch_of_every_chart(tmp_path):
+    from artuv_bench.benchmarks import custom
+    from artuv_bench.evaluate import EvalConfig, evaluate
+    from artuv_bench.shapes import cylinder_three_islands
+    from artuv_bench.writers import save
+
+    save(cylinder_three_islands(16), tmp_path / "bench" / "cyl.obj")
+    cfg = EvalConfig("artuv", custom(tmp_path / "bench", protocol="given_seams"), None, out=tmp_path / "res",
+                     timeout=300, options={"weights": str(_tiny_weights(tmp_path / "w.pt"))})
+    rec = evaluate(cfg, progress=False)
+    assert rec["counts"]["ok"] == 1
+    saved = np.load(next((tmp_path / "res").rglob("_uv/cyl.npz")))
+    import pandas as pd
+    v = pd.read_parquet(rec["results"]).set_index("metric").value
+    branches = saved["chart_branch"]
+    assert len(branches) == 3 and sum(v[f"artuv_{k}_charts"] for k in ("refined", "fallback", "gated", "small",
+                                                                        "skipped")) == 3
+    for k in ("refined", "fallback", "gated", "small", "skipped"):
+        assert (branches == k).sum() == v[f"artuv_{k}_charts"]

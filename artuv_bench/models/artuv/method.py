@@ -13,7 +13,8 @@ corners do not give one UV per chart vertex (Blender cut a non-disk chart its ow
 way) or collapse (out of the training distribution, and
 the attention is quadratic).  The counts are reported per mesh as run metrics
 (``artuv_refined_charts``, ``artuv_fallback_charts`` (folds), ``artuv_gated_charts``
-(distortion), ``artuv_small_charts``, ``artuv_skipped_charts``).
+(distortion), ``artuv_small_charts``, ``artuv_skipped_charts``), and per chart in the saved
+UVs (``_uv/<mesh>.npz``: ``chart_branch``, ``chart_vertices``, in ``split_charts`` order).
 The network is loaded when the method is made (torch import and weights: a few
 seconds, recorded in the run's ``info`` as ``load_seconds``), so ``runtime_s`` is
 Minimum Stretch plus inference, as a tool's start-up is not in its runtime either.
@@ -99,6 +100,7 @@ class ArtUV:
         self.net = self._net()         # loaded once, before the timed unwrap (like a tool's start-up)
         self.load_seconds = time.perf_counter() - t0
         self.stats: dict[str, float] = {}
+        self.per_chart: dict[str, np.ndarray] = {}
 
     def _net(self):
         from ..checkpoint import CheckpointError
@@ -124,6 +126,7 @@ class ArtUV:
         charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
         corner = init.UV[init.FUV]                         # (m, 3, 2) Blender's corner UVs
         q_init, todo, small = [], [], 0
+        branch_of = ["skipped"] * len(charts)
         for k, ch in enumerate(charts):
             q = np.zeros((len(ch.V), 2))
             c = corner[ch.faces]
@@ -135,6 +138,7 @@ class ArtUV:
             consistent = size > 0 and np.abs(q[ch.F] - c).max() <= 1e-9 * size
             if consistent and len(ch.V) < self.min_vertices and len(ch.F) > 0:
                 small += 1
+                branch_of[k] = "small"
             elif consistent and 3 <= len(ch.V) <= self.max_vertices and len(ch.F) > 0:
                 todo.append(k)
         preds = predict_charts(self.net, [(charts[k].V, charts[k].F, q_init[k]) for k in todo])
@@ -143,12 +147,16 @@ class ArtUV:
         for k, p in zip(todo, preds):
             branch = gate(charts[k].V, charts[k].F, p, q_init[k], self.gate_tolerance)
             branches[branch] += 1
+            branch_of[k] = branch
             if branch == "refined":
                 chart_corners[k] = p[charts[k].F]
         self.stats = {"artuv_refined_charts": float(branches["refined"]),
                       "artuv_fallback_charts": float(branches["fallback"]),
                       "artuv_gated_charts": float(branches["gated"]), "artuv_small_charts": float(small),
                       "artuv_skipped_charts": float(len(charts) - len(todo) - small)}
+        # per chart (in the order of methods.charts.split_charts of the given seams), saved with the UVs
+        self.per_chart = {"branch": np.array(branch_of, dtype="U8"),
+                          "vertices": np.array([len(ch.V) for ch in charts], dtype=np.int64)}
         # charts side by side (the common packer repacks them), then shared UV vertices per (vertex, UV)
         out = np.zeros_like(corner)
         x = 0.0
