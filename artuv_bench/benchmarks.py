@@ -115,7 +115,7 @@ def artuv(n: int = 100) -> Benchmark:
     meshes = tuple(BenchmarkMesh(r["object"], r["file"], r["sha256"], r["license"])
                    for r in sorted(chosen, key=lambda r: r["object"]))
     return Benchmark(
-        "artuv", f"1-n{n}", "given_seams", "distortion", meshes,
+        "artuv", f"1-n{n}", "given_seams", "distortion_scale_free", meshes,
         f"{n} artist-UV base meshes chosen by a salted content hash; the artist's UV islands are the charts",
         packer="xatlas", reported_metrics=("distortion", "utilization", "artist_level"),
         extra={"split_salt": SPLIT_SALT})

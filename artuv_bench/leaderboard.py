@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .stats import RESAMPLES, bootstrap_ci, overlapping_neighbours, paired_test
+
 #: columns of the aggregate table per benchmark (the paper's first, then the field's)
 COLUMNS = {
     "fam": ["distortion", "distortion_scale_free", "runtime_s", "fragments", "conformal", "flipped_pct",
@@ -106,32 +108,78 @@ def load_runs(results: Path) -> dict[tuple[str, str, str], dict]:
     return runs
 
 
-def aggregate(df: pd.DataFrame, benchmark: str, metrics: list[str]) -> pd.DataFrame:
-    """One row per entry: ``n_meshes``, ``n_ok``, ``n_failed`` and ``<metric>_mean``/``_median``, ranked."""
+#: the aggregated statistic that ranks a table (robust to the few meshes that dominate a mean)
+RANK_BY = "median"
+
+
+def main_metric(benchmark: str, runs: dict | None = None) -> str:
+    """The benchmark's declared main metric (the registry's, else its run records'), checked
+    against the metric registry."""
+    from .benchmarks import BENCHMARKS
+    from .evaluate import ALL_METRICS
+
+    if benchmark in BENCHMARKS:
+        name = BENCHMARKS[benchmark]().main_metric
+    else:
+        names = {r["benchmark"].get("main_metric") for k, r in (runs or {}).items() if k[0] == benchmark}
+        name = sorted(n for n in names if n)[0] if any(names) else "distortion"
+    if name not in ALL_METRICS:
+        raise ValueError(f"benchmark {benchmark!r} declares main metric {name!r}, which is not in the metric "
+                         f"registry ({sorted(ALL_METRICS)})")
+    return name
+
+
+def aggregate(df: pd.DataFrame, benchmark: str, metrics: list[str], main: str | None = None,
+              ci: bool = True, given_seams: bool | None = None) -> pd.DataFrame:
+    """One row per entry: ``n_meshes``, ``n_ok``, ``n_failed``, ``protocol`` and per metric
+    ``<metric>_mean``/``_median`` with their 95% bootstrap intervals (``_mean_lo``, ``_mean_hi``,
+    ``_median_lo``, ``_median_hi``: :func:`artuv_bench.stats.bootstrap_ci`, meshes resampled);
+    ranked within each protocol by the :data:`RANK_BY` of ``main`` (default: the first metric),
+    with ``rank_overlaps``: this entry's interval overlaps the one ranked just above it.
+
+    ``protocol``: on a given-seams benchmark (``given_seams``; default: any entry used the artist's
+    seams), ``given seams`` when the entry used them, ``own charts`` when the method cut its own;
+    elsewhere ``full`` for every entry (one ranking).
+    """
     d = df[df["benchmark"] == benchmark]
+    if given_seams is None:
+        given_seams = bool((d["seam_provider"] == "artist").any())
+    main = main or metrics[0]
     rows = []
     for entry, g in d.groupby("entry", sort=True):
         meshes = g["mesh"].unique()
         failed = g[g["status"] == "failed"]["mesh"].unique()
         ok = g[g["status"] == "ok"]
+        provider = ",".join(sorted(set(g["seam_provider"]) - {""}))
         row = {"entry": entry, "method": g["method"].iloc[0], "method_version": g["method_version"].iloc[0],
-               "seam_provider": ",".join(sorted(set(g["seam_provider"]) - {""})), "packer": g["packer"].iloc[0],
+               "seam_provider": provider, "packer": g["packer"].iloc[0],
+               "protocol": ("given seams" if provider else "own charts") if given_seams else "full",
                "n_meshes": len(meshes), "n_ok": len(meshes) - len(failed), "n_failed": len(failed)}
-        for m in metrics:
+        for m in dict.fromkeys([main] + list(metrics)):
             vals = ok[ok["metric"] == m]["value"].to_numpy(dtype=float)
             vals = vals[np.isfinite(vals)]
             row[f"{m}_mean"] = float(vals.mean()) if len(vals) else np.nan
             row[f"{m}_median"] = float(np.median(vals)) if len(vals) else np.nan
             row[f"{m}_n"] = int(len(vals))
+            if ci:
+                for stat in ("mean", "median"):
+                    row[f"{m}_{stat}_lo"], row[f"{m}_{stat}_hi"] = bootstrap_ci(vals, stat)
         rows.append(row)
     out = pd.DataFrame(rows)
     if out.empty:
         return out
-    main = metrics[0]
     info = metric_info(main)
     ascending = not (info.higher_is_better if info else False)
-    out["rank"] = out[f"{main}_mean"].rank(method="min", ascending=ascending, na_option="keep")
-    return out.sort_values(["rank", "entry"], na_position="last").reset_index(drop=True)
+    key = f"{main}_{RANK_BY}"
+    out["rank"] = out.groupby("protocol")[key].rank(method="min", ascending=ascending, na_option="keep")
+    out = out.sort_values(["protocol", "rank", "entry"], na_position="last").reset_index(drop=True)
+    out["rank_overlaps"] = False
+    if ci:
+        for _, g in out.groupby("protocol"):
+            ranked = g[g["rank"].notna()]
+            flags = overlapping_neighbours(list(zip(ranked[f"{key}_lo"], ranked[f"{key}_hi"])))
+            out.loc[ranked.index, "rank_overlaps"] = flags
+    return out
 
 
 def per_mesh(df: pd.DataFrame, benchmark: str, metric: str) -> pd.DataFrame:
@@ -198,10 +246,13 @@ def paired(df: pd.DataFrame, benchmark: str, a: str, b: str, metrics: list[str])
         tol = 1e-9 * (piv.abs().max(axis=1) + 1e-12)
         better = (diff > tol) if hib else (diff < -tol)
         worse = (diff < -tol) if hib else (diff > tol)
+        t = paired_test(piv[a].to_numpy(), piv[b].to_numpy())
         rows.append({"metric": m, "n": len(piv), f"{a}_mean": piv[a].mean(), f"{b}_mean": piv[b].mean(),
                      "mean_difference": diff.mean(), "median_difference": diff.median(),
                      "better": int(better.sum()), "worse": int(worse.sum()),
-                     "equal": int(len(piv) - better.sum() - worse.sum())})
+                     "equal": int(len(piv) - better.sum() - worse.sum()),
+                     # Wilcoxon signed-rank of a - b; the effect is signed so that > 0 favours ``a``
+                     "p_value": t.p_value, "effect": t.effect if hib else -t.effect})
     return pd.DataFrame(rows)
 
 
@@ -235,12 +286,14 @@ def _paired_markdown(df: pd.DataFrame, benchmark: str) -> list[str]:
             continue
         out += [f"## `{a}` against its initialisation `{b}`", "",
                 f"Paired over the meshes both completed. `better` counts meshes where `{a}` is better than `{b}` "
-                "by the metric's direction.", ""]
+                "by the metric's direction. `p`: two-sided Wilcoxon signed-rank test over the meshes with a "
+                f"nonzero difference; `effect`: the matched-pairs rank-biserial correlation, > 0 when `{a}` "
+                "tends to be better (+1: better on every mesh that differs).", ""]
         rows = [[r["metric"] + _direction(r["metric"]), str(r["n"]), fmt(r[f"{a}_mean"]), fmt(r[f"{b}_mean"]),
                  fmt(r["mean_difference"]), fmt(r["median_difference"]), str(r["better"]), str(r["worse"]),
-                 str(r["equal"])] for r in t.to_dict("records")]
+                 str(r["equal"]), fmt(r["p_value"], 2), fmt(r["effect"], 2)] for r in t.to_dict("records")]
         out += [_md_table(["metric", "meshes", a, b, f"mean {a} - {b}", "median difference", "better", "worse",
-                           "equal"], rows), ""]
+                           "equal", "p", "effect"], rows), ""]
         bands = paired_by_band(df, benchmark, a, b, ["ssim_artist", "distortion_scale_free"])
         if not bands.empty:
             out += [f"By how far `{b}` was from the artist (its `ssim_artist` per mesh):", ""]
@@ -266,18 +319,36 @@ def render_markdown(benchmark: str, agg: pd.DataFrame, mesh_table: pd.DataFrame,
             f"- Packer: {provenance['packer']}.",
             f"- Runs: {provenance['dates']}; machine: {provenance['machine']}; commit {provenance['commits']}.",
             f"- Regenerate: `{provenance['command']}`.", ""]
+    groups = [p for p in ("full", "given seams", "own charts") if p in set(agg["protocol"])] if not agg.empty else []
     out += ["## Our runs", "",
-            "Mean (median) over the meshes a method completed; `n` counts meshes done / failed. "
-            "Ranked by the mean of the main metric. Missing values are shown as " + MISSING + ".", ""]
-    header = ["rank", "method", "version", "seams", "done / failed"] + [m + _direction(m) for m in metrics]
-    rows = []
-    for r in agg.itertuples(index=False):
-        r = r._asdict()
-        cells = [fmt(r["rank"]), r["entry"], r["method_version"], r["seam_provider"] or "-",
-                 f"{r['n_ok']} / {r['n_failed']}"]
-        cells += [f"{fmt(r[f'{m}_mean'])} ({fmt(r[f'{m}_median'])})" if r[f"{m}_n"] else MISSING for m in metrics]
-        rows.append(cells)
-    out += [_md_table(header, rows), ""]
+            f"Per metric the **median** over the meshes a method completed, with its 95% bootstrap interval "
+            f"(the meshes resampled {RESAMPLES} times with replacement, seed 0; percentile interval); the means, "
+            "with theirs, follow. Ranked by the median of the main metric; `≈` after a rank: its interval "
+            "overlaps the one ranked just above (the data do not separate them). `done / failed` counts "
+            "meshes. Missing values are shown as " + MISSING + ".", ""]
+    if "own charts" in groups:
+        out += ["On this benchmark the charts are given (the artist's seams): methods that used them are "
+                "ranked in **given seams**; methods that cut their own charts (the full protocol) are ranked "
+                "apart in **own charts**, since they solve a different problem.", ""]
+
+    def cell(r, m, stat):
+        if not r[f"{m}_n"]:
+            return MISSING
+        lo, hi = r.get(f"{m}_{stat}_lo"), r.get(f"{m}_{stat}_hi")
+        ci = f" [{fmt(lo, 3)}, {fmt(hi, 3)}]" if lo is not None and np.isfinite(lo) else ""
+        return fmt(r[f"{m}_{stat}"]) + ci
+
+    for stat, title in (("median", "medians"), ("mean", "means")):
+        for group in groups:
+            sub = agg[agg["protocol"] == group]
+            header = ["rank", "method", "version", "seams", "done / failed"] + [m + _direction(m) for m in metrics]
+            rows = []
+            for r in sub.to_dict("records"):
+                rank = fmt(r["rank"]) + (" ≈" if r.get("rank_overlaps") else "")
+                rows.append([rank, r["entry"], r["method_version"], r["seam_provider"] or "-",
+                             f"{r['n_ok']} / {r['n_failed']}"] + [cell(r, m, stat) for m in metrics])
+            label = f"### {title.capitalize()}" + (f", {group}" if group != "full" else "")
+            out += [label, "", _md_table(header, rows), ""]
     if df is not None:
         out += _paired_markdown(df, benchmark)
     if rep:
@@ -344,9 +415,11 @@ def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12
     out.mkdir(parents=True, exist_ok=True)
     written = {}
     for bench in sorted(df["benchmark"].unique()):
-        metrics = COLUMNS.get(bench, DEFAULT_COLUMNS)
-        agg = aggregate(df, bench, metrics)
-        table = per_mesh(df, bench, metrics[0])
+        main = main_metric(bench, runs)
+        metrics = list(dict.fromkeys([main] + COLUMNS.get(bench, DEFAULT_COLUMNS)))
+        prov_protocol = {r["benchmark"].get("protocol") for k, r in runs.items() if k[0] == bench}
+        agg = aggregate(df, bench, metrics, main, given_seams="given_seams" in prov_protocol or None)
+        table = per_mesh(df, bench, main)
         prov = provenance_of(df, runs, bench)
         md = render_markdown(bench, agg, table, metrics, prov, rep_all.get(bench), df)
         (out / f"{bench}.md").write_text(md, encoding="utf-8")
@@ -354,9 +427,11 @@ def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12
         for r in agg.to_dict("records"):
             for m in metrics:
                 long.append({"benchmark": bench, "source": "ours", "entry": r["entry"], "method": r["method"],
-                             "method_version": r["method_version"], "metric": m, "mean": r[f"{m}_mean"],
-                             "median": r[f"{m}_median"], "n": r[f"{m}_n"], "n_ok": r["n_ok"],
-                             "n_failed": r["n_failed"], "rank": r["rank"]})
+                             "method_version": r["method_version"], "protocol": r["protocol"], "metric": m,
+                             "mean": r[f"{m}_mean"], "mean_lo": r[f"{m}_mean_lo"], "mean_hi": r[f"{m}_mean_hi"],
+                             "median": r[f"{m}_median"], "median_lo": r[f"{m}_median_lo"],
+                             "median_hi": r[f"{m}_median_hi"], "n": r[f"{m}_n"], "n_ok": r["n_ok"],
+                             "n_failed": r["n_failed"], "rank": r["rank"], "rank_overlaps": r["rank_overlaps"]})
         for name, vals in (rep_all.get(bench) or {}).get("aggregate", {}).items():
             for m, v in vals.items():
                 long.append({"benchmark": bench, "source": "reported in the paper, not run here", "entry": name,

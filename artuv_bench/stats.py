@@ -36,8 +36,8 @@ def bootstrap_ci(values, statistic: str = "mean", resamples: int = RESAMPLES, se
     if len(v) == 1 or np.all(v == v[0]):
         return float(v[0]), float(v[0])
     fn = {"mean": np.mean, "median": np.median}[statistic]
-    res = bootstrap((v,), fn, n_resamples=resamples, confidence_level=level, method="percentile",
-                    random_state=np.random.default_rng(seed), vectorized=False)
+    res = bootstrap((v,), lambda x, axis=-1: fn(x, axis=axis), n_resamples=resamples, confidence_level=level,
+                    method="percentile", random_state=np.random.default_rng(seed), vectorized=True)
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 

@@ -64,6 +64,32 @@ def test_aggregates_ranks_means_medians_and_missing(results):
     assert np.isnan(agg.loc["b", "fragments_mean"]) and agg.loc["b", "fragments_n"] == 0
 
 
+def test_main_metric_comes_from_the_benchmark_and_the_registry(results):
+    from artuv_bench.leaderboard import main_metric
+    assert main_metric("fam") == "distortion" and main_metric("artuv") == "distortion_scale_free"
+    runs = {("custom", "m", "c"): {"benchmark": {"main_metric": "utilization"}}}
+    assert main_metric("custom", runs) == "utilization"
+    with pytest.raises(ValueError, match="not in the metric registry"):
+        main_metric("custom", {("custom", "m", "c"): {"benchmark": {"main_metric": "prettiness"}}})
+
+
+def test_given_seams_benchmark_ranks_own_chart_methods_apart(tmp_path):
+    root = tmp_path / "results"
+    write_results(root, "given1", {"x": {"distortion_scale_free": 0.2}, "y": {"distortion_scale_free": 0.3}}, bench="artuv")
+    write_results(root, "given2", {"x": {"distortion_scale_free": 0.1}, "y": {"distortion_scale_free": 0.2}}, bench="artuv")
+    write_results(root, "full", {"x": {"distortion_scale_free": 0.01}, "y": {"distortion_scale_free": 0.02}}, bench="artuv")
+    for m in ("given1", "given2"):                   # these took the artist's seams
+        for p in (root / "artuv" / m).rglob("*.parquet"):
+            t = pd.read_parquet(p)
+            t["seam_provider"] = "artist"
+            pa.parquet.write_table(pa.Table.from_pandas(t, schema=RESULT_SCHEMA, preserve_index=False), p)
+    agg = aggregate(load_results(root), "artuv", ["distortion_scale_free"]).set_index("entry")
+    assert agg.loc["full", "protocol"] == "own charts" and agg.loc["full", "rank"] == 1
+    assert agg.loc["given2", "rank"] == 1 and agg.loc["given1", "rank"] == 2   # ranked within their protocol
+    md = build(root, tmp_path / "lb", report=False)["artuv"].read_text()
+    assert "### Medians, own charts" in md and "### Medians, given seams" in md
+
+
 def test_per_mesh_table_shows_failures(results):
     t = per_mesh(load_results(results), "fam", "distortion")
     assert t.loc["spot", "b"] == "failed: timeout"
@@ -74,11 +100,15 @@ def test_markdown_csv_parquet_and_reported_rows_kept_apart(results, tmp_path):
     out = tmp_path / "lb"
     written = build(results, out, report=False)
     md = written["fam"].read_text()
-    # columns: distortion, distortion_scale_free, runtime_s, fragments, ...: mean (median)
+    # columns: distortion (the main metric), distortion_scale_free, runtime_s, fragments, ...:
+    # the median [95% bootstrap interval], then the same with means; ranked by the median
     M = MISSING
-    assert f"| 1 | c | v1 | - | 3 / 0 | 0.5 (0.5) | {M} | 9 (9) | 7 (7) | {M} |" in md
-    assert f"| 2 | b | v1 | - | 2 / 1 | 2 (2) | {M} | 1 (1) | {M} | {M} |" in md
-    assert f"| 3 | a | v1 | - | 3 / 0 | 4 (3) | {M} | 4 (4) | 3 (3) | {M} |" in md
+    assert f"| 1 | c | v1 | - | 3 / 0 | 0.5 [0.5, 0.5] | {M} | 9 [9, 9] | 7 [7, 7] | {M} |" in md
+    assert f"| 2 | b | v1 | - | 2 / 1 | 2 [2, 2] | {M} | 1 [1, 1] | {M} | {M} |" in md
+    # a's median interval over (1, 3, 8) reaches b's 2: the rank says the two are not separated
+    assert f"| 3 ≈ | a | v1 | - | 3 / 0 | 3 [1, 8] |" in md
+    assert "### Means" in md and f"| 3 ≈ | a | v1 | - | 3 / 0 | 4 [1, 8] |" in md
+    assert "own charts" not in md                # one protocol (full): no split
     assert "failed: timeout" in md
     assert "## Reported in the paper, not run here" in md and "| XAtlas | 9.44 | 80.4 | 1292 |" in md
     assert "| bunny | 1 | 2 | 0.5 | 61.83 | 16.84 | 7.33 | 58.19 |" in md  # per mesh: ours, then reported
