@@ -280,32 +280,45 @@ def paired_by_band(df: pd.DataFrame, benchmark: str, a: str, b: str, metrics: li
 
 def _paired_markdown(df: pd.DataFrame, benchmark: str) -> list[str]:
     out = []
+    d_all = df[df["benchmark"] == benchmark]
     for a, b in PAIRS:
-        t = paired(df, benchmark, a, b, PAIR_METRICS)
-        if t.empty:
-            continue
-        out += [f"## `{a}` against its initialisation `{b}`", "",
-                f"Paired over the meshes both completed. `better` counts meshes where `{a}` is better than `{b}` "
-                "by the metric's direction. `p`: two-sided Wilcoxon signed-rank test over the meshes with a "
-                f"nonzero difference; `effect`: the matched-pairs rank-biserial correlation, > 0 when `{a}` "
-                "tends to be better (+1: better on every mesh that differs).", ""]
-        rows = [[r["metric"] + _direction(r["metric"]), str(r["n"]), fmt(r[f"{a}_mean"]), fmt(r[f"{b}_mean"]),
-                 fmt(r["mean_difference"]), fmt(r["median_difference"]), str(r["better"]), str(r["worse"]),
-                 str(r["equal"]), fmt(r["p_value"], 2), fmt(r["effect"], 2)] for r in t.to_dict("records")]
-        out += [_md_table(["metric", "meshes", a, b, f"mean {a} - {b}", "median difference", "better", "worse",
-                           "equal", "p", "effect"], rows), ""]
-        bands = paired_by_band(df, benchmark, a, b, ["ssim_artist", "distortion_scale_free"])
-        if not bands.empty:
-            out += [f"By how far `{b}` was from the artist (its `ssim_artist` per mesh):", ""]
-            rows = [[r["band"], r["metric"] + _direction(r["metric"]), str(r["n"]), fmt(r[f"{a}_mean"]),
-                     fmt(r[f"{b}_mean"]), str(r["better"]), str(r["worse"]), str(r["equal"])]
-                    for r in bands.to_dict("records")]
-            out += [_md_table([f"{b} ssim_artist", "metric", "meshes", a, b, "better", "worse", "equal"], rows), ""]
-        d = df[(df["benchmark"] == benchmark) & (df["method"] == a) & (df["status"] == "ok")]
-        counts = d[d["metric"].str.startswith(f"{a}_")].groupby("metric")["value"].sum()
-        if len(counts):
-            out += ["Charts over all meshes: " + ", ".join(f"{k.removeprefix(a + '_')} {int(v)}"
-                                                         for k, v in counts.items()) + ".", ""]
+        # one pairing per seam provider both methods ran with (the same charts)
+        provs = sorted(set(d_all.loc[d_all["method"] == a, "seam_provider"]) &
+                       set(d_all.loc[d_all["method"] == b, "seam_provider"]))
+        for prov in provs:
+            out += _paired_one(d_all[d_all["seam_provider"] == prov], benchmark, a, b,
+                               prov if len(provs) > 1 or prov not in ("", "artist") else "")
+    return out
+
+
+def _paired_one(df: pd.DataFrame, benchmark: str, a: str, b: str, provider: str) -> list[str]:
+    out = []
+    t = paired(df, benchmark, a, b, PAIR_METRICS)
+    if t.empty:
+        return out
+    title = f"## `{a}` against its initialisation `{b}`" + (f", seams: `{provider}`" if provider else "")
+    out += [title, "",
+            f"Paired over the meshes both completed. `better` counts meshes where `{a}` is better than `{b}` "
+            "by the metric's direction. `p`: two-sided Wilcoxon signed-rank test over the meshes with a "
+            f"nonzero difference; `effect`: the matched-pairs rank-biserial correlation, > 0 when `{a}` "
+            "tends to be better (+1: better on every mesh that differs).", ""]
+    rows = [[r["metric"] + _direction(r["metric"]), str(r["n"]), fmt(r[f"{a}_mean"]), fmt(r[f"{b}_mean"]),
+             fmt(r["mean_difference"]), fmt(r["median_difference"]), str(r["better"]), str(r["worse"]),
+             str(r["equal"]), fmt(r["p_value"], 2), fmt(r["effect"], 2)] for r in t.to_dict("records")]
+    out += [_md_table(["metric", "meshes", a, b, f"mean {a} - {b}", "median difference", "better", "worse",
+                       "equal", "p", "effect"], rows), ""]
+    bands = paired_by_band(df, benchmark, a, b, ["ssim_artist", "distortion_scale_free"])
+    if not bands.empty:
+        out += [f"By how far `{b}` was from the artist (its `ssim_artist` per mesh):", ""]
+        rows = [[r["band"], r["metric"] + _direction(r["metric"]), str(r["n"]), fmt(r[f"{a}_mean"]),
+                 fmt(r[f"{b}_mean"]), str(r["better"]), str(r["worse"]), str(r["equal"])]
+                for r in bands.to_dict("records")]
+        out += [_md_table([f"{b} ssim_artist", "metric", "meshes", a, b, "better", "worse", "equal"], rows), ""]
+    d = df[(df["benchmark"] == benchmark) & (df["method"] == a) & (df["status"] == "ok")]
+    counts = d[d["metric"].str.startswith(f"{a}_")].groupby("metric")["value"].sum()
+    if len(counts):
+        out += ["Charts over all meshes: " + ", ".join(f"{k.removeprefix(a + '_')} {int(v)}"
+                                                     for k, v in counts.items()) + ".", ""]
     return out
 
 
