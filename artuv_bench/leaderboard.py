@@ -32,7 +32,8 @@ COLUMNS = {
     "fam": ["distortion", "distortion_scale_free", "runtime_s", "fragments", "conformal", "flipped_pct",
             "overlap_pct", "utilization", "seam_length", "rectangularity"],
     "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "ssim_artist_oriented", "l1_artist", "rectangularity",
-              "boundary_axis_alignment", "flipped_pct", "overlap_pct", "conformal", "fragments", "runtime_s"],
+              "boundary_axis_alignment", "flipped_pct", "overlap_pct", "overlap_stacked_pct", "conformal", "fragments",
+              "runtime_s"],
 }
 DEFAULT_COLUMNS = ["distortion", "distortion_scale_free", "utilization", "fragments", "runtime_s"]
 

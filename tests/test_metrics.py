@@ -325,8 +325,10 @@ def test_flipped_faces_relative_to_chart_and_raw():
 def test_overlap_inside_a_folded_chart():
     # the flipped face (1,0),(1,1),(1.5,.5) (area 1/4) is covered by its three neighbours, 1/12 each;
     # total UV area 1/4 + 1/4 + 1/4 + 3/4 (fan 1) + 1 (fan 2)
+    # used (united) area: 2.5 - the 1/4 counted twice; covered twice: the flipped face, 1/4
     out = metrics(_fan_and_mirrored_fan())
-    assert out["overlap_pct"] == pytest.approx(100 * 0.25 / 2.5)
+    assert out["overlap_pct"] == pytest.approx(100 * 0.25 / 2.25)
+    assert out["overlap_stacked_pct"] == pytest.approx(100 * 0.25 / 2.5)
     assert out["overlap_pct_within"] == pytest.approx(100 * 0.25 / 2.5)
     assert out["utilization"] == pytest.approx(100.0)  # fan 1 covers the unit square; fan 2 is outside
 
@@ -338,18 +340,22 @@ def test_overlap_between_two_islands():
     mesh = Mesh(V, [[0, 1, 2], [3, 4, 5]], np.r_[P, P + [1, 0]])
     out = metrics(mesh)
     assert out["fragments"] == 2
-    assert out["overlap_pct"] == pytest.approx(100 * 0.5 / 4)
+    assert out["overlap_pct"] == pytest.approx(100 * 0.5 / 3.5)        # of the used area, 4 - 0.5
+    assert out["overlap_stacked_pct"] == pytest.approx(100 * 0.5 / 4)
     assert out["overlap_pct_within"] == 0
     assert out["flipped_pct"] == 0
 
 
-def test_overlap_counts_each_pair_of_layers():
-    # three identical triangles: 3 pairs, each overlapping in the whole area
+def test_overlap_share_is_bounded_and_the_stacking_ratio_counts_each_pair_of_layers():
+    # k identical triangles of area 1/2: the whole used area is covered twice or more (100%);
+    # the stacking ratio counts k(k-1)/2 pairs of area 1/2 over a total of k/2
     P = np.array([[0, 0], [1, 0], [0, 1]], float)
-    V = np.concatenate([np.c_[P, np.full(3, z)] for z in range(3)])
-    mesh = Mesh(V, np.arange(9).reshape(3, 3), np.tile(P, (3, 1)))
-    assert metrics(mesh)["overlap_pct"] == pytest.approx(100.0)
-    assert metrics(mesh)["utilization"] == pytest.approx(50.0)  # the union counts once
+    for k, stacked in ((3, 100.0), (10, 450.0)):
+        V = np.concatenate([np.c_[P, np.full(3, z)] for z in range(k)])
+        out = metrics(Mesh(V, np.arange(3 * k).reshape(k, 3), np.tile(P, (k, 1))))
+        assert out["overlap_pct"] == pytest.approx(100.0)
+        assert out["overlap_stacked_pct"] == pytest.approx(stacked)
+        assert out["utilization"] == pytest.approx(50.0)  # the union counts once
 
 
 # ---------------------------------------------------------------- packing

@@ -93,8 +93,10 @@ METRICS: dict[str, MetricInfo] = dict([
     _m("flipped_pct_raw", False, "%", "overlap",
        "% of valid faces with det J < 0 (clockwise in UV), mirrored charts included"),
     _m("overlap_pct", False, "%", "overlap",
-       "sum of pairwise UV intersection areas (all pairs) / total UV area x 100; a region covered k "
-       "times counts k(k-1)/2 times"),
+       "% of the used UV area (the union of the UV triangles) covered by two or more triangles; at most 100"),
+    _m("overlap_stacked_pct", False, "%", "overlap",
+       "stacking ratio: sum of pairwise UV intersection areas (all pairs) / total UV area x 100; a region "
+       "covered k times counts k(k-1)/2 times, so reused islands exceed 100"),
     _m("overlap_pct_within", False, "%", "overlap",
        "as overlap_pct, only pairs of faces in the same island"),
     _m("utilization", True, "%", "packing",
@@ -175,6 +177,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
                 flipped_pct=O.flipped_pct(det, area, valid, degenerate, islands),
                 flipped_pct_raw=O.flipped_pct_raw(det, valid, degenerate),
                 overlap_pct=O.overlap_pct(UV, FUV, pairs=pairs),
+                overlap_stacked_pct=O.overlap_stacked_pct(UV, FUV, pairs=pairs),
                 overlap_pct_within=O.overlap_pct_within(UV, FUV, islands, pairs=pairs),
             )
         if "packing" in fam:

@@ -5,12 +5,16 @@ Two different things are called "overlap":
 * ArtUV's "Overlap %" counts faces with a flipped UV normal: :func:`flipped_pct`
   (relative to the chart's dominant winding, so a mirrored chart is not flipped)
   and :func:`flipped_pct_raw` (``det J < 0``, mirrored charts included);
-* a true overlap measure is UV area covered more than once: :func:`overlap_pct`
-  and :func:`overlap_pct_within`, exact from pairwise triangle intersections
-  (:func:`artuv_bench.overlap.overlapping_pairs`).  It is the *sum over pairs*:
-  a region covered by ``k`` triangles counts ``k (k - 1) / 2`` times, so the value
-  can exceed 100 for a badly folded layout; for layouts with at most double
-  coverage it is exactly the doubly covered area.
+* a true overlap measure is UV area covered more than once: :func:`overlap_pct`, the
+  share of the *used* UV area (the union of the UV triangles) that lies under two or more
+  triangles, exact from the pairwise triangle intersections
+  (:func:`artuv_bench.overlap.overlapping_pairs`) united with shapely; a share, so at most
+  100 (an island stacked on another is 100% of their area, however many copies);
+* the stacking ratio :func:`overlap_stacked_pct` (and :func:`overlap_pct_within`, the same
+  within islands) is the *sum over pairs* of intersection areas over the total UV area: a
+  region covered by ``k`` triangles counts ``k (k - 1) / 2`` times, so it exceeds 100 for
+  reused islands (ten copies of an island: 4,500%); for layouts with at most double coverage
+  it is the doubly covered area over the total area.
 """
 from __future__ import annotations
 
@@ -71,6 +75,36 @@ def _total_uv_area(UV, F) -> float:
 
 
 def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> float:
+    """% of the used UV area covered more than once (module docstring): the union of the
+    pairwise intersections over the union of the triangles, x 100; in [0, 100].
+
+    Triangles in no overlapping pair add their own area to the used area; only the others
+    are united (shapely), so a layout without overlap costs nothing beyond the pair search.
+    """
+    import shapely
+
+    areas = np.abs(signed_areas_2d(UV, F))
+    finite = np.isfinite(areas)
+    if not areas[finite].sum() > 0:
+        return float("nan")
+    i, j, a = uv_overlap_pairs(UV, F) if pairs is None else pairs
+    keep = a > 0
+    i, j = i[keep], j[keep]
+    if len(i) == 0:
+        return 0.0
+    involved = np.unique(np.r_[i, j])
+    tris = shapely.polygons(UV[F[involved]])
+    where = {f: k for k, f in enumerate(involved)}
+    ii = np.fromiter((where[f] for f in i), dtype=np.int64, count=len(i))
+    jj = np.fromiter((where[f] for f in j), dtype=np.int64, count=len(j))
+    twice = float(shapely.union_all(shapely.intersection(tris[ii], tris[jj])).area)
+    others = np.ones(len(F), dtype=bool)
+    others[involved] = False
+    used = float(areas[others & finite].sum()) + float(shapely.union_all(tris).area)
+    return float(min(100.0, 100.0 * twice / used)) if used > 0 else float("nan")
+
+
+def overlap_stacked_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> float:
     """Sum of pairwise UV intersection areas / total UV area x 100 (module docstring).
 
     ``pairs`` from :func:`uv_overlap_pairs`, computed when not given.
