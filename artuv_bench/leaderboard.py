@@ -35,6 +35,7 @@ COLUMNS = {
               "boundary_axis_alignment", "flipped_pct", "overlap_pct", "overlap_stacked_pct", "conformal", "fragments",
               "runtime_s"],
 }
+COLUMNS["artuv-real"] = COLUMNS["artuv"]
 DEFAULT_COLUMNS = ["distortion", "distortion_scale_free", "utilization", "fragments", "runtime_s"]
 
 #: what a reader must know before comparing our numbers with the paper's
@@ -69,6 +70,14 @@ DIFFERENCES = {
         "600 s timeout.",
     ],
 }
+DIFFERENCES["artuv-real"] = [
+    "Test set: 40 realistic artist-UV models (furniture, props, buildings, vehicles, robot parts from "
+    "public robotics and game repositories: `../shared/data/artist/realistic/`), at most 20,000 faces, "
+    "UVs on every primitive, chosen by the same salted content hash as `artuv`; excluded from all "
+    "training (asserted). The paper has no such tier: there are no reported numbers to compare with.",
+    "Realistic artist UVs reuse islands (mirrored halves, tiled trims): the artist's own `overlap_pct` "
+    "is not zero, and `overlap_stacked_pct` can pass 100.",
+] + DIFFERENCES["artuv"][1:3]
 MISSING = "–"
 
 
