@@ -494,3 +494,16 @@ def test_evaluation_saves_the_branch_of_every_chart(tmp_path):
                                                                         "skipped")) == 3
     for k in ("refined", "fallback", "gated", "small", "skipped"):
         assert (branches == k).sum() == v[f"artuv_{k}_charts"]
+
+
+def test_model_card_is_written_from_the_run(tmp_path, monkeypatch):
+    import artuv_bench.benchmarks as B
+    from artuv_bench.models.artuv.card import write_card
+    monkeypatch.setattr(B, "all_test_objects", lambda: set())
+    cur, _ = small_corpus(tmp_path)
+    _train(cur, tmp_path / "run", 4)
+    text = write_card(tmp_path / "run", tmp_path / "card", name="tiny").read_text()
+    assert (tmp_path / "card" / "tiny.pt").is_file()
+    assert "pool `dataset`" in text and "quarter turn" in text and "canonical frame" in text
+    assert "the paper's" in text and "islands better / worse" in text
+    assert "`" + str(tmp_path) not in text               # no machine's absolute folders (made relative)
