@@ -48,6 +48,8 @@ RESULT_SCHEMA = pa.schema([
 RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("runtime_s", False, "s", "wall time of the method's unwrap call (seams excluded)", "run"),
     MetricInfo("seam_seconds", False, "s", "wall time of the seam provider (full protocol, seam-needing methods)", "run"),
+    MetricInfo("runtime_total_s", False, "s", "runtime_s + seam_seconds: the whole pipeline of a method that "
+               "needs a seam provider to cut its charts (equal to runtime_s otherwise)", "run"),
     MetricInfo("peak_memory_mb", False, "MB", "peak resident memory of the worker process", "run"),
     MetricInfo("pack_seconds", False, "s", "wall time of the common packer", "run"),
     MetricInfo("metrics_seconds", False, "s", "wall time of computing the metrics", "run"),
@@ -191,7 +193,8 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
     values, packed_uv, packed_fuv = out
-    values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"])
+    values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"],
+                  runtime_total_s=res["seconds"] + res["seam_seconds"])
     values.update({k: v for k, v in (res.get("stats") or {}).items() if k in RUN_METRICS})  # declared method stats
     np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", UV=arrays["UV"], FUV=arrays["FUV"], UV_packed=packed_uv,
                         FUV_packed=packed_fuv, seams=arrays["seams"],

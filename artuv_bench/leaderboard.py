@@ -29,7 +29,7 @@ from .stats import RESAMPLES, bootstrap_ci, overlapping_neighbours, paired_test
 
 #: columns of the aggregate table per benchmark (the paper's first, then the field's)
 COLUMNS = {
-    "fam": ["distortion", "distortion_scale_free", "runtime_s", "fragments", "conformal", "flipped_pct",
+    "fam": ["distortion", "distortion_scale_free", "runtime_s", "runtime_total_s", "fragments", "conformal", "flipped_pct",
             "overlap_pct", "utilization", "seam_length", "rectangularity"],
     "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "ssim_artist_oriented", "l1_artist", "rectangularity",
               "boundary_axis_alignment", "flipped_pct", "overlap_pct", "overlap_stacked_pct", "conformal", "fragments",

@@ -60,6 +60,10 @@ def test_given_seams_protocol_uses_the_artist_charts(folder, tmp_path):
 def test_seam_methods_on_a_full_benchmark_take_a_declared_provider(folder, tmp_path):
     _, df = run(folder, tmp_path, "igl-lscm")
     assert set(df.seam_provider) == {"xatlas"}
+    v = df.set_index(["mesh", "metric"]).value
+    # the pipeline's total time includes the seams it needed
+    assert v["cyl", "runtime_total_s"] == pytest.approx(v["cyl", "runtime_s"] + v["cyl", "seam_seconds"])
+    assert v["cyl", "seam_seconds"] > 0
     _, df = run(folder, tmp_path / "b", "igl-lscm", seams="blender-smart")
     assert set(df.seam_provider) == {"blender-smart"}
 
