@@ -360,7 +360,7 @@ def train(cfg: TrainConfig) -> dict:
         "n_islands": len(islands), "n_train": len(train_isl), "n_val": len(val_isl),
         "n_train_objects": len({i.object_sha256 for i in train_isl}),
         "n_val_objects": len({i.object_sha256 for i in val_isl}),
-        "excluded_test_objects": "every artuv benchmark test object (asserted in data.load_islands)",
+        "excluded_test_objects": "every test object of every benchmark (artuv, artuv-real; asserted in data.load_islands)",
         "frame": mcfg.frame, "augment": augment, "init_from": str(init_from or ""),
         "input_iterations": _input_iterations(init_from or cfg.data, islands),
         "seconds_this_session": time.perf_counter() - t_start,

@@ -518,7 +518,7 @@ def _summary(cfg, mcfg, net, device, data_fp, objects, train_obj, val_obj, data_
                  "sequence_tokens_max": int(lengths.max()),
                  "objects_truncated": int((lengths > mcfg.max_len).sum()),
                  "train_objects_truncated": int(sum(o.n_tokens > mcfg.max_len for o in train_obj))},
-        "excluded_test_objects": "every artuv benchmark test object, by sha256 (asserted in train.load_objects)",
+        "excluded_test_objects": "every test object of every benchmark (artuv, artuv-real), by sha256 (asserted in train.load_objects)",
         "long_sequences": f"truncated to max_len {mcfg.max_len} as a prefix of whole segments without EOS",
         "augmentation": {"rotation": cfg.rotation, "scale_per_axis": list(cfg.scale),
                          "jitter_per_vertex_uniform": cfg.jitter, "frame": "the normalised unit cube"},
