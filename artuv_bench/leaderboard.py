@@ -53,6 +53,15 @@ DIFFERENCES = {
         "column); our `artuv` row is the full pipeline with our SeamGPT reimplementation's seams (`small`, "
         "trained here on the CPU: see artuv_bench/data/models/seamgpt-small.md), not the paper's model.",
         "Nuvo and FAM are not run here, nor the paper's ArtUV weights (never released): their rows are the paper's.",
+        "Fragments: xatlas gives 307 charts per mesh here (median 124), the paper 1,292. Investigated "
+        "(2026-12-15): with default options xatlas's chart count follows the mesh's triangle-level normal "
+        "variation, so it depends on the file, not on the shape: on a midpoint subdivision (4x the faces, the "
+        "same surface) spot, cow, planck and arm keep their counts (39/36, 93/92, 20/24, 43/42) while homer "
+        "goes 124 to 208 and bimba 229 to 697; a scan kept at full resolution has more of that variation "
+        "than our decimated files. The paper's xatlas runtime (80.4 s against 10.2 s here on the same "
+        "15 shapes) also points to larger meshes. We count fragments as UV islands (connected components "
+        "of faces sharing UV vertices), which is what xatlas calls charts; we have not found a definition "
+        "under which our files give 1,292.",
     ],
     "artuv": [
         "Test set: 100 CC0 base meshes with artist UVs chosen by a salted content hash, not the paper's "
