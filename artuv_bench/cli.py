@@ -170,7 +170,8 @@ def cmd_gallery(args) -> int:
 def cmd_leaderboard(args) -> int:
     from .leaderboard import build
 
-    written = build(Path(args.results), Path(args.out), report=not args.no_report, report_meshes=args.report_meshes)
+    written = build(Path(args.results), Path(args.out), report=not args.no_report, report_meshes=args.report_meshes,
+                    gallery=Path(args.gallery) if args.gallery else None)
     for bench, path in written.items():
         print(f"{bench}: {path}")
     if not written:
@@ -270,6 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     lb.add_argument("--out", default="leaderboards")
     lb.add_argument("--no-report", action="store_true", help="tables only, no HTML report")
     lb.add_argument("--report-meshes", type=int, default=12, help="meshes per benchmark in the visual report")
+    lb.add_argument("--gallery", metavar="DIR", help="a curation gallery (artuv-bench gallery) the report links to")
     lb.set_defaults(func=cmd_leaderboard)
 
     g = sub.add_parser("gallery", help="a curation run -> a static HTML gallery of kept and rejected islands")

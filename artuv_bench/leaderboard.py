@@ -439,7 +439,8 @@ def provenance_of(df: pd.DataFrame, runs: dict, benchmark: str) -> dict:
             "command": "make leaderboards  (or: artuv-bench leaderboard --results results --out leaderboards)"}
 
 
-def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12) -> dict[str, Path]:
+def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12,
+          gallery: Path | None = None) -> dict[str, Path]:
     """Write every benchmark's tables (and the visual report); returns the Markdown paths."""
     df = load_results(results)
     runs = load_runs(results)
@@ -476,5 +477,5 @@ def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12
         written[bench] = out / f"{bench}.md"
     if report:
         from .report import build_report
-        build_report(df, results, out / "report", rep_all, max_meshes=report_meshes)
+        build_report(df, results, out / "report", rep_all, max_meshes=report_meshes, gallery=gallery)
     return written

@@ -1,9 +1,10 @@
-"""The static visual report: ``leaderboards/report/index.html`` with small PNGs, opened from disk.
+"""The static visual report: ``leaderboards/report/index.html`` and a page per benchmark, opened from disk.
 
 Per benchmark, per mesh (the first ``max_meshes`` by name), per method: the packed UV layout with
 faces coloured by their 3D normal (as the paper's figures), the mesh rendered with a checkerboard
-through its UVs, and a per-face distortion heat map on the mesh, with the metric values beside them;
-plus one summary plot per benchmark (distortion against utilization, one point per method).
+through its UVs, and a per-face distortion heat map on the mesh, with the metric values beside them,
+in a grid (meshes as rows, methods as columns, one view at a time); plus one summary plot per
+benchmark (distortion against utilization, one point per method).
 Everything is drawn on the CPU: our numpy rasteriser (:mod:`artuv_bench.render`) for the images,
 Pillow to write them, matplotlib for the plots.
 """
@@ -148,7 +149,59 @@ def _mesh_file(bench: str, mesh: str, runs_files: dict) -> Path | None:
     return p if p.is_file() else None
 
 
-def build_report(df: pd.DataFrame, results: Path, out: Path, reported: dict, max_meshes: int = 12) -> Path:
+#: thumbnails in the grid, and the size every image is rendered at (opened on click)
+THUMB, FULL = 160, 1024
+VIEWS = {"layout": "UV layout (packed; faces coloured by 3D normal)", "checker": "checkerboard through the UVs",
+         "heat": "per-face scale-free distortion |s1-s2|/sqrt(r) (magma, 0 to 1+)"}
+
+_CSS = """body{font-family:sans-serif;margin:1.5em;color:#222}table{border-collapse:collapse}
+td,th{border:1px solid #ccc;padding:3px;font-size:12px;vertical-align:top}th{background:#f4f4f4;position:sticky;top:0}
+img.t{display:block;cursor:zoom-in}img.t.v{display:none}body.layout img.v.layout,body.checker img.v.checker,
+body.heat img.v.heat{display:block}.m{font-family:monospace;white-space:pre;font-size:11px;color:#444}
+.fail{color:#a00;font-size:11px;max-width:160px}#bar{margin:0.5em 0 1em}#bar label{margin-right:1.2em}
+#zoom{display:none;position:fixed;inset:0;background:rgba(0,0,0,.88);z-index:9;cursor:zoom-out;
+align-items:center;justify-content:center;flex-direction:column}#zoom.on{display:flex}
+#zoom img{max-width:96vw;max-height:90vh;background:#fff}#zoom p{color:#eee;margin:.4em}"""
+
+_JS = """const body=document.body,rows=[...document.querySelectorAll('tbody tr')];
+function view(v){body.className=v;}
+function filt(q){q=q.toLowerCase();rows.forEach(r=>{r.style.display=r.dataset.mesh.toLowerCase().includes(q)?'':'none';});}
+function sortBy(){const m=document.getElementById('metric').value,e=document.getElementById('entry').value,
+ dir=document.getElementById('dir').value==='asc'?1:-1,tb=document.querySelector('tbody');
+ const key=r=>{if(m==='mesh')return r.dataset.mesh;const c=r.querySelector('td[data-entry="'+CSS.escape(e)+'"]');
+  const x=c?parseFloat(c.dataset[m.replace(/_([a-z])/g,(_,a)=>a.toUpperCase())]):NaN;return isNaN(x)?null:x;};
+ rows.sort((a,b)=>{const x=key(a),y=key(b);if(x===null)return 1;if(y===null)return -1;
+  return (x<y?-1:x>y?1:0)*dir;}).forEach(r=>tb.appendChild(r));}
+function zoom(img){const z=document.getElementById('zoom');z.querySelector('img').src=img.dataset.full;
+ z.querySelector('p').textContent=img.alt;z.classList.add('on');}
+document.getElementById('zoom').onclick=function(){this.classList.remove('on');history.replaceState(null,'',' ');};
+document.querySelectorAll('img.t').forEach(i=>i.onclick=()=>zoom(i));
+const h=new URLSearchParams(location.hash.slice(1));if(h.get('view'))view(h.get('view'));
+if(h.get('zoom')){const i=document.getElementById(h.get('zoom'));if(i)zoom(i);}"""
+
+
+def _write_image(img: np.ndarray, out: Path, rel: str) -> tuple[str, str]:
+    """Save ``img`` (rendered at :data:`FULL`) and its :data:`THUMB` thumbnail; their paths relative to ``out``."""
+    from PIL import Image
+
+    _save(img, out / f"{rel}_full.png")
+    full = Image.open(out / f"{rel}_full.png").convert("RGB")
+    (out / f"{rel}_thumb.png").parent.mkdir(parents=True, exist_ok=True)
+    full.resize((THUMB, THUMB), Image.Resampling.LANCZOS).save(out / f"{rel}_thumb.png", optimize=True)
+    return f"{rel}_thumb.png", f"{rel}_full.png"
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text)
+
+
+def build_report(df: pd.DataFrame, results: Path, out: Path, reported: dict, max_meshes: int = 12,
+                 gallery: Path | None = None) -> Path:
+    """``out/index.html`` (the benchmarks, their summary plots, the curation gallery's link) and one
+    page per benchmark, ``out/<benchmark>.html``: a grid with the meshes as rows and the methods as
+    columns, one view at a time (layout, checkerboard, distortion), a filter by mesh name, a sort by
+    any shown metric of any method, and every thumbnail opening at full size (1024 px) on click
+    (or from the address: ``#view=heat&zoom=<image id>``).  Static HTML that opens from disk."""
     from .benchmarks import load_mesh
     from .leaderboard import fmt, load_runs
 
@@ -158,60 +211,86 @@ def build_report(df: pd.DataFrame, results: Path, out: Path, reported: dict, max
     for (b, _m, _c), r in runs.items():
         for mesh, f in r["benchmark"].get("mesh_files", {}).items():
             files[(b, mesh)] = f
-    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>artuv-bench report</title>",
-             "<style>body{font-family:sans-serif;margin:2em;color:#222}table{border-collapse:collapse}"
-             "td,th{border:1px solid #ccc;padding:4px;font-size:12px;vertical-align:top}img{display:block}"
-             ".m{font-family:monospace;white-space:pre}</style></head><body>",
-             "<h1>artuv-bench visual report</h1>",
-             "<p>Generated from the results folder by <code>artuv-bench leaderboard</code>. For each mesh and "
-             "method: the packed UV layout (faces coloured by 3D normal), the mesh with a checkerboard through "
-             "its UVs, and per-face scale-free distortion |s1-s2|/sqrt(r) on the mesh (magma, 0 to 1+).</p>"]
+    def head_of(title: str) -> str:
+        return f"<!doctype html><html><head><meta charset='utf-8'><title>{title}</title><style>{_CSS}</style></head>"
+    index = [head_of("artuv-bench report"), "<body>", "<h1>artuv-bench visual report</h1>",
+             "<p>Generated from the results folder by <code>artuv-bench leaderboard</code>; the tables are in "
+             "the Markdown files beside this folder. One page per benchmark:</p><ul>"]
+    pages = []
     for bench in sorted(df["benchmark"].unique()):
         d = df[df["benchmark"] == bench]
         summary_plot(df, bench, out / bench / "summary.png", reported.get(bench))
-        parts += [f"<h2>{html.escape(bench)}</h2>", f"<img src='{bench}/summary.png' alt='summary {bench}'>"]
-        meshes = sorted(d["mesh"].unique())[:max_meshes]
-        if len(d["mesh"].unique()) > max_meshes:
-            parts.append(f"<p>Showing {max_meshes} of {d['mesh'].nunique()} meshes (first by name).</p>")
+        page = f"{_slug(bench)}.html"
+        pages.append((bench, page))
+        entries = sorted(d["entry"].unique())
+        all_meshes = sorted(d["mesh"].unique())
+        meshes = all_meshes[:max_meshes]
+        parts = [head_of(f"artuv-bench report: {html.escape(bench)}"), "<body class='layout'>",
+                 f"<p><a href='index.html'>all benchmarks</a></p><h1>{html.escape(bench)}</h1>",
+                 f"<img src='{bench}/summary.png' alt='summary {html.escape(bench)}'>"]
+        if len(all_meshes) > max_meshes:
+            parts.append(f"<p>Showing {max_meshes} of {len(all_meshes)} meshes (first by name).</p>")
+        opts = "".join(f"<option value='{v}'>{html.escape(t)}</option>" for v, t in VIEWS.items())
+        metric_opts = "<option value='mesh'>mesh name</option>" + "".join(
+            f"<option value='{m}'>{m}</option>" for m in SHOWN)
+        entry_opts = "".join(f"<option>{html.escape(e)}</option>" for e in entries)
+        parts.append(f"<div id='bar'><label>view <select onchange='view(this.value)'>{opts}</select></label>"
+                     "<label>filter <input placeholder='mesh name' oninput='filt(this.value)'></label>"
+                     f"<label>sort by <select id='metric' onchange='sortBy()'>{metric_opts}</select> of "
+                     f"<select id='entry' onchange='sortBy()'>{entry_opts}</select> "
+                     "<select id='dir' onchange='sortBy()'><option value='asc'>ascending</option>"
+                     "<option value='desc'>descending</option></select></label>"
+                     "<span>click a picture to enlarge it</span></div>")
+        parts.append("<table><thead><tr><th>mesh</th>" + "".join(f"<th>{html.escape(e)}</th>" for e in entries)
+                     + "</tr></thead><tbody>")
         for mesh in meshes:
             path = _mesh_file(bench, mesh, files)
-            parts.append(f"<h3>{html.escape(mesh)}</h3>")
-            if path is None:
-                parts.append("<p>mesh file not found under ARTUV_BENCH_DATA: no images</p>")
-                continue
-            geo = load_mesh(path)
-            parts.append("<table><tr><th>method</th><th>UV layout</th><th>checkerboard</th>"
-                         "<th>distortion</th><th>metrics</th></tr>")
-            for entry in sorted(d["entry"].unique()):
+            geo = load_mesh(path) if path is not None else None
+            cells = []
+            for entry in entries:
                 g = d[(d["entry"] == entry) & (d["mesh"] == mesh)]
+                cell_attr = f" data-entry='{html.escape(entry)}'"
                 if g.empty:
+                    cells.append(f"<td{cell_attr}>–</td>")
                     continue
                 if (g["status"] == "failed").any():
                     r = g[g["status"] == "failed"].iloc[0]
-                    parts.append(f"<tr><td>{html.escape(entry)}</td><td colspan=3>failed: "
-                                 f"{html.escape(str(r['reason']))}</td><td class=m>{html.escape(str(r['detail']))[:200]}</td></tr>")
+                    cells.append(f"<td{cell_attr} class=fail>failed: {html.escape(str(r['reason']))}<br>"
+                                 f"{html.escape(str(r['detail']))[:160]}</td>")
                     continue
-                cfg = g["config"].iloc[0]
-                npz = Path(results) / bench / g["method"].iloc[0] / cfg / "_uv" / f"{mesh}.npz"
-                if not npz.is_file():
-                    continue
-                z = np.load(npz)
-                cu = z["UV_packed"][z["FUV_packed"]]
-                raw = z["UV"][z["FUV"]]
-                stem = f"{bench}/{mesh}/{entry.replace('/', '_').replace(' ', '_')}"
-                imgs = {"uv": uv_layout(geo.V, geo.F, cu),
-                        "checker": render_mesh(geo.V, geo.F, corner_uv=cu),
-                        "heat": render_mesh(geo.V, geo.F, face_colour=heat_colours(face_distortion(geo.V, geo.F, raw)))}
-                cells = []
-                for k, img in imgs.items():
-                    rel = f"{stem}_{k}.png"
-                    _save(img, out / rel)
-                    cells.append(f"<td><img src='{html.escape(rel)}' width={SIZE} height={SIZE} alt='{k}'></td>")
                 vals = g.set_index("metric")["value"]
+                cell_attr += "".join(f" data-{m.replace('_', '-')}='{float(vals[m]):.6g}'" for m in SHOWN if m in vals)
+                npz = Path(results) / bench / g["method"].iloc[0] / g["config"].iloc[0] / "_uv" / f"{mesh}.npz"
+                imgs = ""
+                if geo is not None and npz.is_file():
+                    z = np.load(npz)
+                    cu, raw = z["UV_packed"][z["FUV_packed"]], z["UV"][z["FUV"]]
+                    rel = f"{bench}/{_slug(mesh)}/{_slug(entry)}"
+                    rendered = {"layout": uv_layout(geo.V, geo.F, cu, size=FULL),
+                                "checker": render_mesh(geo.V, geo.F, FULL, corner_uv=cu),
+                                "heat": render_mesh(geo.V, geo.F, FULL, face_colour=heat_colours(
+                                    face_distortion(geo.V, geo.F, raw)))}
+                    for k, img in rendered.items():
+                        thumb, full = _write_image(img, out, f"{rel}_{k}")
+                        iid = _slug(f"{mesh}--{entry}--{k}")
+                        alt = html.escape(f"{mesh}, {entry}: {VIEWS[k]}")
+                        imgs += (f"<img class='t v {k}' id='{iid}' src='{html.escape(thumb)}' "
+                                 f"data-full='{html.escape(full)}' width={THUMB} height={THUMB} alt='{alt}'>")
+                elif geo is None:
+                    imgs = "<div class=m>mesh file not found under ARTUV_BENCH_DATA</div>"
                 text = "\n".join(f"{m}: {fmt(float(vals[m]))}" for m in SHOWN if m in vals)
-                parts.append(f"<tr><td>{html.escape(entry)}</td>{''.join(cells)}<td class=m>{html.escape(text)}</td></tr>")
-            parts.append("</table>")
-    parts.append("</body></html>")
-    index = out / "index.html"
-    index.write_text("\n".join(parts), encoding="utf-8")
-    return index
+                cells.append(f"<td{cell_attr}>{imgs}<div class=m>{html.escape(text)}</div></td>")
+            parts.append(f"<tr data-mesh='{html.escape(mesh)}'><th>{html.escape(mesh)}</th>{''.join(cells)}</tr>")
+        parts += ["</tbody></table>", "<div id='zoom'><img alt=''><p></p></div>", f"<script>{_JS}</script>",
+                  "</body></html>"]
+        (out / page).write_text("\n".join(parts), encoding="utf-8")
+        index.append(f"<li><a href='{page}'>{html.escape(bench)}</a>: {len(entries)} methods, "
+                     f"{len(all_meshes)} meshes<br><img src='{bench}/summary.png' alt='summary {html.escape(bench)}'></li>")
+    index.append("</ul>")
+    if gallery is not None:
+        rel = os.path.relpath(Path(gallery).resolve(), out.resolve())
+        index.append(f"<p>The curation gallery of the training data: <a href='{html.escape(rel)}'>{html.escape(rel)}</a></p>")
+    index.append("</body></html>")
+    path = out / "index.html"
+    path.write_text("\n".join(index), encoding="utf-8")
+    return path

@@ -138,22 +138,36 @@ def test_report_loads_in_headless_chromium(tmp_path, monkeypatch):
     for m in ("xatlas", "tests.plugins:Crash"):
         evaluate(EvalConfig(m, custom(folder), None, out=res, timeout=60), progress=False)
     out = tmp_path / "lb"
-    build(res, out)
+    (tmp_path / "gal").mkdir()
+    (tmp_path / "gal" / "index.html").write_text("<html></html>")
+    build(res, out, gallery=tmp_path / "gal" / "index.html")
     index = out / "report" / "index.html"
-    text = index.read_text()
-    imgs = [s.split("'")[0] for s in text.split("<img src='")[1:]]
-    assert len(imgs) == 1 + 2 * 3  # summary + 2 meshes x 3 images for xatlas (the crash has none)
-    assert all((index.parent / p).is_file() for p in imgs)
-    assert "failed: crashed" in text
-    shot = tmp_path / "shot.png"
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=1000,1400",
-           "--virtual-time-budget=3000", index.as_uri()]
-    subprocess.run(cmd, capture_output=True, timeout=120)
+    assert "custom.html" in index.read_text() and "../../gal/index.html" in index.read_text()
+    page = out / "report" / "custom.html"
+    text = page.read_text()
+    thumbs = [s.split("'")[0] for s in text.split("src='")[1:] if "_thumb.png" in s.split("'")[0]]
+    assert len(thumbs) == 2 * 3  # 2 meshes x 3 views for xatlas (the crash has none)
+    fulls = [s.split("'")[0] for s in text.split("data-full='")[1:]]
+    assert len(fulls) == 6 and all((page.parent / p).is_file() for p in thumbs + fulls)
     from PIL import Image
-    im = np.asarray(Image.open(shot).convert("L"), dtype=float)
-    assert im.std() > 5 and (im < 128).mean() > 0.001  # not blank: text and pictures were drawn
+    assert Image.open(page.parent / fulls[0]).size == (1024, 1024)
+    assert "failed: crashed" in text and "<tr data-mesh='cyl'>" in text and "data-utilization=" in text
+    zoom_id = text.split("<img class='t v layout' id='")[1].split("'")[0]
+
+    def shot(url, name):
+        png = tmp_path / name
+        cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync",
+               f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={png}", "--window-size=1200,1200",
+               "--virtual-time-budget=3000", url]
+        subprocess.run(cmd, capture_output=True, timeout=120)
+        return np.asarray(Image.open(png).convert("L"), dtype=float)
+
+    grid = shot(page.as_uri(), "grid.png")
+    assert grid.std() > 5 and (grid < 128).mean() > 0.001  # not blank: text and pictures were drawn
+    # the enlarged view, opened from the address: a dark backdrop with the 1024 px picture on it
+    big = shot(page.as_uri() + f"#view=layout&zoom={zoom_id}", "zoom.png")
+    assert (big < 40).mean() > 0.2 and (big > 200).mean() > 0.2 and (grid < 40).mean() < 0.1
 
 
 def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
