@@ -197,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("source", nargs="?", help="folder, Objaverse tree, Objaverse-XL table or 3D-FUTURE tree "
                    "(default: the embedded corpus)")
     c.add_argument("--out", required=True, help="output folder (resumed if it exists)")
-    c.add_argument("--config", help="pipeline TOML (default: pipelines/artuv200k.toml)")
+    c.add_argument("--config", help="pipeline TOML (default: artuv_bench/pipelines/artuv200k.toml, installed with the package)")
     c.add_argument("--jobs", type=int, default=1,
                    help="worker processes (loky), or the size of a local Dask/Ray cluster when one is started")
     c.add_argument("--force", action="store_true", help="redo every stage instead of resuming")

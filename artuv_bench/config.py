@@ -7,9 +7,9 @@ import json
 import tomllib
 from pathlib import Path
 
-PIPELINES = Path(__file__).resolve().parent.parent / "pipelines"
+PIPELINES = Path(__file__).resolve().parent / "pipelines"   # package data (a wheel installs it)
 
-#: Defaults are the paper's recipe; pipelines/artuv200k.toml states them explicitly.
+#: Defaults are the paper's recipe; artuv_bench/pipelines/artuv200k.toml states them explicitly.
 DEFAULTS: dict = {
     "run": {"shard_size": 16},
     "ingest": {

@@ -67,7 +67,7 @@ VARIANTS: dict[str, tuple[str, bool, str, int]] = {
 #: variants whose SSIM is also computed for every iteration setting and the libigl backend
 FULL = ("rotate+mirror, silhouette, 256 (old default)", "axis+mirror, both, 128",
         "axis+mirror, silhouette, 256", "axis+mirror, normals, 256", "axis+mirror, both, 256")
-#: the default of pipelines/artuv200k.toml (chosen from the variants table)
+#: the default of artuv_bench/pipelines/artuv200k.toml (chosen from the variants table)
 CHOSEN = "axis+mirror, both, 128"
 BASE_LAYOUTS = ("ms10", "ms_conv", "lscm")
 ALL_LAYOUTS = ("ms10", "ms25", "ms50", "ms100", "ms_conv", "slim_conv", "lscm")
