@@ -23,7 +23,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +93,9 @@ class EvalConfig:
     backend: str = "loky"
     scheduler: str | None = None
     address: str | None = None
+    #: where a ``module:factory`` plugin is imported from, besides the installed packages: the folder
+    #: the evaluation was started in (the worker runs in a temp folder); not part of the results' key
+    import_path: str = field(default_factory=os.getcwd)
 
     def key(self, method_version: str) -> dict:
         pk = self.pack or PackSettings(packer=self.benchmark.packer)
@@ -176,7 +179,8 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
         task = {"mesh_path": str(Path(path).resolve()), "method": cfg.method, "options": cfg.options or {},
                 "protocol": cfg.benchmark.protocol, "seams": cfg.seams, "memory_mb": cfg.memory_mb,
                 "out": str(Path(tmp) / "result.npz"), "seam_cache": str(Path(cfg.out).resolve() / "_seams"),
-                "needs_seams": method_info.needs_seams, "default_seams": method_info.default_seams}  # seams are made before the method's code is contained
+                "needs_seams": method_info.needs_seams, "default_seams": method_info.default_seams,
+                "import_path": cfg.import_path}  # seams are made before the method's code is contained
         res = method_info.failure() or run_worker(task, cfg.timeout)
         arrays = dict(np.load(task["out"])) if res.get("ok") else {}
     if not res.get("ok"):

@@ -198,8 +198,10 @@ def run_worker(task: dict, timeout: float, info: bool = False) -> dict:
 
     tpath = Path(task["out"]).with_suffix(".task.json")
     tpath.write_text(json.dumps(task))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parent.parent),
-                                                        os.environ.get("PYTHONPATH", "")])}
+    # the package, then the caller's folder (a ``module:factory`` plugin next to the user's shell), then theirs
+    paths = [str(Path(__file__).resolve().parent.parent), task.get("import_path") or os.getcwd(),
+             os.environ.get("PYTHONPATH", "")]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in paths if p)}
     argv = [sys.executable, "-m", "artuv_bench.worker"] + (["--info"] if info else []) + [str(tpath)]
     proc = subprocess.Popen(argv, cwd=Path(task["out"]).parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True, env=env)

@@ -176,3 +176,27 @@ def test_seam_cache_lands_in_a_relative_results_folder(folder, tmp_path, monkeyp
     assert (df.status == "ok").all()
     cached = list((tmp_path / "rel-results" / "_seams" / "xatlas").glob("*.npz"))
     assert len(cached) == 2
+
+
+def test_a_plugin_module_in_the_current_folder_is_found_by_the_worker(folder, tmp_path, monkeypatch):
+    # a user's mymethod.py beside their shell, not installed: the worker runs in a temp folder
+    # but imports from the folder the evaluation was started in
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "mymethod_local.py").write_text(textwrap.dedent('''
+        import numpy as np
+        from artuv_bench.methods import MethodInfo
+        from artuv_bench.mesh import Mesh
+
+        class Mine:
+            info = MethodInfo("mine", "7", False, "a user's method", "MIT")
+
+            def unwrap(self, mesh, seams=None):
+                C = mesh.V - mesh.V.mean(0)
+                _, _, vt = np.linalg.svd(C, full_matrices=False)
+                return Mesh(mesh.V, mesh.F, C @ vt[:2].T, mesh.F)
+    '''))
+    monkeypatch.chdir(work)
+    rec, df = run(folder, tmp_path / "res", "mymethod_local:Mine")
+    assert rec["counts"]["ok"] == 2, df[df.status != "ok"][["reason", "detail"]].to_dict("records")
+    assert set(df.method_version) == {"7"}

@@ -15,6 +15,7 @@ method object).
 from __future__ import annotations
 
 import importlib
+import os
 from dataclasses import asdict, dataclass, replace
 from typing import Protocol, runtime_checkable
 
@@ -134,7 +135,8 @@ def read_info(name: str, options: dict | None = None, *, timeout: float = 60.0,
     from ..worker import run_worker
 
     with tempfile.TemporaryDirectory(prefix="artuv-info-") as tmp:
-        task = {"method": name, "options": options or {}, "memory_mb": memory_mb, "out": str(Path(tmp) / "info.npz")}
+        task = {"method": name, "options": options or {}, "memory_mb": memory_mb, "out": str(Path(tmp) / "info.npz"),
+                "import_path": os.getcwd()}
         res = run_worker(task, timeout, info=True)
     if not res.get("ok"):
         raise MethodError(res.get("reason") or "crashed", res.get("detail", ""))
