@@ -89,3 +89,11 @@ def test_cutting_along_uv_seams_recovers_the_artist_charts():
         assert all(c.is_disk for c in charts)
     m = cylinder_three_islands(16)
     assert len(uv_seams(m)) == 16 + 16 + 1  # two cap rims and the side's cut line
+
+
+def test_a_method_registered_twice_is_an_error():
+    from artuv_bench.methods import _m, _registry
+    a = _m("x", "1", False, "", "", "", "mod:f")
+    with pytest.raises(ValueError, match="registered twice"):
+        _registry([a, a])
+    assert list(_registry([a])) == ["x"]

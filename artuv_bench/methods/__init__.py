@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import importlib
 import os
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -64,12 +64,23 @@ class MethodError(RuntimeError):
         self.reason, self.detail = reason, detail
 
 
-def _m(name, version, needs_seams, reference, license, description, loader):
-    return MethodInfo(name, version, needs_seams, reference, license, description, loader)
+def _m(name, version, needs_seams, reference, license, description, loader, default_seams=""):
+    return MethodInfo(name, version, needs_seams, reference, license, description, loader,
+                      default_seams=default_seams)
+
+
+def _registry(infos) -> dict[str, MethodInfo]:
+    """Name -> info; a name registered twice is an error, not a silent overwrite."""
+    out: dict[str, MethodInfo] = {}
+    for info in infos:
+        if info.name in out:
+            raise ValueError(f"method {info.name!r} is registered twice")
+        out[info.name] = info
+    return out
 
 
 _BPY = "Blender 5.0 (bpy 5.0.1)"
-BUILTIN: dict[str, MethodInfo] = {m.name: m for m in [
+BUILTIN: dict[str, MethodInfo] = _registry([
     _m("xatlas", "0.0.11", False, "github.com/jpcy/xatlas", "MIT",
        "xatlas charting + parameterization (its own packing)", "artuv_bench.methods.xatlas_method:XAtlas"),
     _m("blender-smart", _BPY, False, "Blender Smart UV Project", "GPL-2.0-or-later",
@@ -90,16 +101,14 @@ BUILTIN: dict[str, MethodInfo] = {m.name: m for m in [
        "artuv_bench.methods.meshlab_method:VoronoiAtlas"),
     _m("artist", "1", True, "the mesh's own artist UVs (the paper's Artist-manual row)", "per mesh",
        "returns the input UVs unchanged", "artuv_bench.methods.artist:Artist"),
+    # the full ArtUV pipeline cuts with SeamGPT (the paper's Sec. 4.1) unless told otherwise
     _m("artuv", "small-4", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
        "Minimum Stretch per chart, then the ArtUV network (offsets), fold/self-overlap check per chart; --weights PATH",
-       "artuv_bench.models.artuv.method:ArtUV"),
+       "artuv_bench.models.artuv.method:ArtUV", default_seams="seamgpt"),
     _m("cmd", "1", False, "any external command exchanging OBJ files", "per tool",
        "--cmd 'tool {input} {output}'", "artuv_bench.methods.external:ExternalCommand"),
-]}
+])
 
-
-# the full ArtUV pipeline cuts with SeamGPT (the paper's Sec. 4.1) unless told otherwise
-BUILTIN["artuv"] = replace(BUILTIN["artuv"], default_seams="seamgpt")
 
 
 def _load(spec: str):
