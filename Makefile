@@ -38,14 +38,21 @@ clean:
 METHODS := xatlas blender-smart blender-angle blender-conformal blender-minstretch igl-lscm igl-slim meshlab-voronoi
 EVAL := $(BIN)/artuv-bench evaluate --out results --jobs 2 --quiet
 
-# Every built-in method on both benchmarks over the data root, then the published tables.
+PROVIDERS := xatlas blender-smart vsa seamgpt
+
+# Every built-in method on the three benchmarks over the data root, the seam providers on the two
+# with artist seams, then the published tables (and leaderboards/seams.md).
 # Failures of a method on a mesh are results (failure rows), not errors of this target.
-# meshlab-voronoi is left out on artuv: on its base meshes it ran for minutes without finishing
-# (each would take the 600 s timeout: hours for 100 meshes); run it by hand with a short --timeout.
+# meshlab-voronoi runs with a 120 s timeout on artuv and artuv-real: on small multi-part meshes it
+# ran for minutes without finishing; a timeout is a failure row, so the table says so.
 leaderboards: $(STAMP)
 	@test -n "$(ARTUV_BENCH_DATA)" || { echo "set ARTUV_BENCH_DATA (or run artuv-bench download all)"; exit 1; }
 	for m in $(METHODS); do $(EVAL) --method $$m --benchmark fam || true; done
-	for m in $(filter-out meshlab-voronoi,$(METHODS)) artist artuv; do $(EVAL) --method $$m --benchmark artuv || true; done
+	for b in artuv artuv-real; do \
+	  for m in $(filter-out meshlab-voronoi,$(METHODS)) artist artuv; do $(EVAL) --method $$m --benchmark $$b || true; done; \
+	  $(EVAL) --method meshlab-voronoi --benchmark $$b --timeout 120 || true; \
+	  for p in $(PROVIDERS); do $(EVAL) --method seams:$$p --benchmark $$b || true; done; \
+	done
 	$(EVAL) --method artuv --benchmark fam || true      # the full pipeline: SeamGPT seams, Minimum Stretch, the network
-	$(BIN)/python benchmarks/seam_quality.py
+	for s in xatlas vsa; do $(EVAL) --method artuv --benchmark fam --seams $$s || true; done   # the network apart from the seams
 	$(BIN)/artuv-bench leaderboard --results results --out leaderboards

@@ -62,6 +62,16 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("artuv_small_charts", False, "", "charts below the ArtUV training's minimum size (initialisation "
                "kept, not predicted)", "run"),
     MetricInfo("artuv_skipped_charts", False, "", "charts over the ArtUV size limit (initialisation kept)", "run"),
+    MetricInfo("seam_precision", True, "", "seam providers: share of the provider's seam edges within the "
+               "tolerance (1% of the bounding-box diagonal, along edges) of an artist seam", "seams"),
+    MetricInfo("seam_recall", True, "", "seam providers: share of the artist's seam edges within the tolerance "
+               "of a provider seam", "seams"),
+    MetricInfo("seam_f1", True, "", "seam providers: harmonic mean of seam_precision and seam_recall", "seams"),
+    MetricInfo("seam_f1_exact", True, "", "seam providers: seam_f1 at tolerance 0 (the same edges)", "seams"),
+    MetricInfo("charts", False, "", "seam providers: charts of the provider's cut", "seams"),
+    MetricInfo("charts_artist", False, "", "seam providers: charts of the artist's islands", "seams"),
+    MetricInfo("all_disks", True, "", "seam providers: 1 when every chart of the cut is a disk", "seams"),
+    MetricInfo("artist_all_disks", True, "", "seam providers: 1 when every artist island is a disk", "seams"),
     MetricInfo("ssim_artist", True, "", "proxy: mean over charts of the SSIM between the aligned silhouette of "
                "the method's chart and the artist's (given-seams protocol, seam-respecting methods only)", "neatness"),
     MetricInfo("ssim_artist_oriented", True, "", "orientation-aware proxy: as ssim_artist, but the method's chart "
@@ -132,6 +142,29 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
     return mean(ssims), mean(l1s), mean(oriented)
 
 
+def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
+    """A provider's seams against the artist's (the edges where the artist's UV islands meet) on the
+    mesh at ``path``: :func:`artuv_bench.metrics.seam_quality.seam_quality` at the default tolerance and
+    at 0, the chart counts, and whether every chart of each cut is a disk."""
+    from .cutgraph import chart_topology
+    from .loaders import weld
+    from .methods.charts import cut, uv_seams
+    from .metrics.seam_quality import seam_quality
+
+    mesh = load_mesh(Path(path))
+    ref = uv_seams(mesh)
+    q = seam_quality(mesh.V, mesh.F, seams, ref)
+    exact = seam_quality(mesh.V, mesh.F, seams, ref, 0.0)
+
+    def disks(s):
+        index, W = weld(mesh.V)
+        Fc, vert_of, labels = cut(index[mesh.F], len(W), s)
+        return float(chart_topology(Fc, len(vert_of), labels)["is_disk"].all())
+    return {"seam_precision": q["precision"], "seam_recall": q["recall"], "seam_f1": q["f1"],
+            "seam_f1_exact": exact["f1"], "charts": q["charts_pred"], "charts_artist": q["charts_ref"],
+            "all_disks": disks(seams), "artist_all_disks": disks(ref)}
+
+
 def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
     """Metrics of one result: on the layout as returned, except :data:`PACKED` (on the packed layout)."""
     from .metrics import compute_metrics
@@ -188,6 +221,20 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
                  "detail": res.get("detail", ""), "seam_provider": cfg.seams}]
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
+    if cfg.method.startswith("seams:"):  # a seam provider: its cut against the artist's, no layout
+        try:
+            values = measurer.submit(measure_seams, str(path), arrays["seams"]).result()
+        except Exception as exc:
+            rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": "measure_failed",
+                     "detail": f"{type(exc).__name__}: {exc}"[:300], "seam_provider": res["seam_provider"]}]
+            write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
+            return "failed", rows
+        values.update(seam_seconds=res["seam_seconds"])
+        np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", seams=arrays["seams"])
+        rows = [{**base, "metric": k, "value": float(v), "status": "ok", "reason": "", "detail": "",
+                 "seam_provider": res["seam_provider"]} for k, v in values.items()]
+        write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
+        return "ok", rows
     try:
         out = measurer.submit(pack_and_measure, str(path), arrays["UV"], arrays["FUV"], arrays["seams"], pk,
                               method_info.needs_seams and cfg.benchmark.protocol == "given_seams").result()

@@ -88,6 +88,8 @@ def run_task(task: dict) -> dict:
 
     mesh = load_mesh(Path(task["mesh_path"]))
     options = dict(task.get("options") or {})
+    if task["method"].startswith("seams:"):  # a seam provider's cut, measured by the parent
+        return _seams_task(task, mesh, task["method"].partition(":")[2], options)
     # whether the method needs seams, known before its code runs: the parent read its info
     needs = task.get("needs_seams")
     if needs is None and task["method"] in BUILTIN:
@@ -130,6 +132,18 @@ def run_task(task: dict) -> dict:
             "info": {k: v for k, v in vars(method).items() if isinstance(v, (int, float, str, bool))},
             "stats": {str(k): float(v) for k, v in (getattr(method, "stats", None) or {}).items()
                       if isinstance(v, (int, float)) and not isinstance(v, bool)}}
+
+
+def _seams_task(task: dict, mesh, provider: str, options: dict) -> dict:
+    """The seams of a built-in provider (trusted code: computed before containment, cached like every
+    method's seams), saved for the parent, which measures them against the artist's."""
+    labels, seconds = _cached_seams({**task, "seam_options": options}, provider, mesh)
+    containment = _contain(task)
+    np.savez_compressed(task["out"], UV=np.zeros((0, 2)), FUV=np.zeros((0, 3), np.int64),
+                        seams=np.asarray(labels, np.int64).reshape(-1, 2))
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {"ok": True, "seconds": seconds, "cpu_seconds": 0.0, "seam_seconds": seconds, "seam_provider": provider,
+            "peak_memory_mb": peak, "containment": containment["mechanism"], "info": {}, "stats": {}}
 
 
 INFO_FIELDS = {"name": str, "version": str, "needs_seams": bool, "reference": str, "license": str,

@@ -200,3 +200,24 @@ def test_a_plugin_module_in_the_current_folder_is_found_by_the_worker(folder, tm
     rec, df = run(folder, tmp_path / "res", "mymethod_local:Mine")
     assert rec["counts"]["ok"] == 2, df[df.status != "ok"][["reason", "detail"]].to_dict("records")
     assert set(df.method_version) == {"7"}
+
+
+def test_seam_providers_are_evaluated_like_methods_through_the_results_folder(folder, tmp_path):
+    rec, df = run(folder, tmp_path, "seams:xatlas", protocol="given_seams")
+    assert rec["counts"]["ok"] == 2 and rec["method"]["version"] == "0.0.11"
+    v = df.set_index(["mesh", "metric"]).value
+    assert 0 <= v["cyl", "seam_precision"] <= 1 and 0 <= v["cyl", "seam_recall"] <= 1
+    assert v["cyl", "charts_artist"] == 3 and v["cyl", "seam_seconds"] >= 0
+    assert set(df.seam_provider) == {"xatlas"}
+    assert (tmp_path / "runs").is_dir() and list(tmp_path.glob("custom/seams:xatlas/*/_run.json"))
+    # VSA repairs its cut: every chart is a disk
+    _, art = run(folder, tmp_path / "b", "seams:vsa", protocol="given_seams")
+    assert set(art.set_index(["mesh", "metric"]).value.loc[:, "all_disks"]) == {1.0}
+    with pytest.raises(ValueError, match="built-in provider"):
+        run(folder, tmp_path / "c", "seams:nonsense", protocol="given_seams")
+    # the leaderboard writes seams.md from these entries and keeps them out of the method tables
+    from artuv_bench.leaderboard import build
+    run(folder, tmp_path, "xatlas", protocol="given_seams")
+    written = build(tmp_path, tmp_path / "lb", report=False)
+    md = written["seams"].read_text()
+    assert "| 1 | xatlas | 0.0.11 | 2 / 0 |" in md and "seams:" not in written["custom"].read_text().split("## Provenance")[0]

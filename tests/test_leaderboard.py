@@ -100,11 +100,11 @@ def test_markdown_csv_parquet_and_reported_rows_kept_apart(results, tmp_path):
     out = tmp_path / "lb"
     written = build(results, out, report=False)
     md = written["fam"].read_text()
-    # columns: distortion (the main metric), distortion_scale_free, runtime_s, fragments, ...:
+    # columns: distortion (the main metric), distortion_scale_free, runtime_s, runtime_total_s, fragments, ...:
     # the median [95% bootstrap interval], then the same with means; ranked by the median
     M = MISSING
-    assert f"| 1 | c | v1 | - | 3 / 0 | 0.5 [0.5, 0.5] | {M} | 9 [9, 9] | 7 [7, 7] | {M} |" in md
-    assert f"| 2 | b | v1 | - | 2 / 1 | 2 [2, 2] | {M} | 1 [1, 1] | {M} | {M} |" in md
+    assert f"| 1 | c | v1 | - | 3 / 0 | 0.5 [0.5, 0.5] | {M} | 9 [9, 9] | {M} | 7 [7, 7] | {M} |" in md
+    assert f"| 2 | b | v1 | - | 2 / 1 | 2 [2, 2] | {M} | 1 [1, 1] | {M} | {M} | {M} |" in md
     # a's median interval over (1, 3, 8) reaches b's 2: the rank says the two are not separated
     assert f"| 3 ≈ | a | v1 | - | 3 / 0 | 3 [1, 8] |" in md
     assert "### Means" in md and f"| 3 ≈ | a | v1 | - | 3 / 0 | 4 [1, 8] |" in md

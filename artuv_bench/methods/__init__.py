@@ -134,6 +134,8 @@ def read_info(name: str, options: dict | None = None, *, timeout: float = 60.0,
     """
     if name in BUILTIN:
         return BUILTIN[name]
+    if name.startswith(SEAMS_PREFIX):
+        return seams_entry_info(name, options)
     eps = plugins()
     if name not in eps and ":" not in name:
         known = ", ".join(sorted(set(BUILTIN) | set(eps)))
@@ -152,6 +154,29 @@ def read_info(name: str, options: dict | None = None, *, timeout: float = 60.0,
     fields = dict(res["info"])
     fields["loader"] = fields.get("loader") or (eps[name].value if name in eps else name)
     return MethodInfo(**fields)
+
+
+#: an evaluation entry ``seams:<provider>`` measures a seam provider's cut against the artist's seams
+SEAMS_PREFIX = "seams:"
+
+
+def seams_entry_info(name: str, options: dict | None = None) -> MethodInfo:
+    """The info of the entry ``seams:<provider>`` (a built-in provider): its version is the provider
+    instance's (for ``seamgpt``, the checkpoint digest and the decoding settings)."""
+    from ..seams import PROVIDERS, get_provider
+
+    provider = name[len(SEAMS_PREFIX):]
+    if provider not in PROVIDERS or provider == "artist":
+        raise ValueError(f"{name!r}: seams:<provider> takes a built-in provider other than the artist's: "
+                         f"{sorted(set(PROVIDERS) - {'artist'})}")
+    try:
+        version = get_provider(provider, **(options or {})).info.version
+    except MethodError as exc:
+        return MethodInfo(name, "unavailable", False, PROVIDERS[provider].reference, "",
+                          "seam provider evaluated against the artist's seams", loader=name,
+                          error=f"{exc.reason}: {exc.detail}")
+    return MethodInfo(name, version, False, PROVIDERS[provider].reference, "",
+                      "seam provider evaluated against the artist's seams", loader=name)
 
 
 def unreadable_info(name: str, exc: MethodError, loader: str = "") -> MethodInfo:
