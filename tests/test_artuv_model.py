@@ -351,8 +351,9 @@ def test_artuv_gate_refuses_a_prediction_more_distorted_than_its_input(tmp_path,
     init = get_method("blender-minstretch").unwrap(mesh, seams)    # the same 10-iteration Minimum Stretch
     # the gated charts are the initialisation, moved side by side: every face keeps its UV area
     assert np.allclose(signed_areas_2d(out.UV, out.FUV), signed_areas_2d(init.UV, init.FUV), rtol=1e-6, atol=1e-12)
-    # a stretch within the tolerance passes
+    # a stretch within a stated tolerance passes
     monkeypatch.setattr(M, "predict_charts", lambda net, charts, **kw: [Q * [1.0, 1.001] for _, _, Q in charts])
+    m = get_method("artuv", weights=str(_tiny_weights(tmp_path / "w.pt")), gate_tolerance=0.05)
     m.unwrap(mesh, seams)
     assert m.stats["artuv_refined_charts"] == 2.0
 

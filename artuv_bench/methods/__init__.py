@@ -102,8 +102,9 @@ BUILTIN: dict[str, MethodInfo] = _registry([
     _m("artist", "1", True, "the mesh's own artist UVs (the paper's Artist-manual row)", "per mesh",
        "returns the input UVs unchanged", "artuv_bench.methods.artist:Artist"),
     # the full ArtUV pipeline cuts with SeamGPT (the paper's Sec. 4.1) unless told otherwise
-    _m("artuv", "small-4", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
-       "Minimum Stretch per chart, then the ArtUV network (offsets), fold/self-overlap check per chart; --weights PATH",
+    _m("artuv", "small-5", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
+       "Minimum Stretch (10 iterations) per chart, then the ArtUV network in its canonical frame, then a gate "
+       "(no folds, no new self-overlap, no more distortion than the input); --weights PATH",
        "artuv_bench.models.artuv.method:ArtUV", default_seams="seamgpt"),
     _m("cmd", "1", False, "any external command exchanging OBJ files", "per tool",
        "--cmd 'tool {input} {output}'", "artuv_bench.methods.external:ExternalCommand"),

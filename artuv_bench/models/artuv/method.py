@@ -5,7 +5,8 @@ on fam): Blender's Minimum Stretch gives ``Q_i``; the network predicts ``Q_pred`
 if ``Q_pred`` folds (any face's UV winding flips, or a face collapses, or the chart
 overlaps itself more than ``Q_i``) the chart falls back to ``Q_i``.  **Gate** (no ground
 truth needed): the prediction is also refused when its scale-free distortion is worse
-than ``Q_i``'s by more than ``gate_tolerance`` (relative, default 5%), and charts with
+than ``Q_i``'s by more than ``gate_tolerance`` (relative; default 0, chosen on validation islands:
+see docs/models.md), and charts with
 fewer than ``min_vertices`` vertices (default 5, the curation's fragment cut: the
 network never saw smaller islands) keep ``Q_i`` without being predicted.  Charts over ``max_vertices`` (default 2000, four times the
 largest training island) keep ``Q_i`` too, and so do charts whose Minimum Stretch
@@ -90,7 +91,7 @@ class ArtUV:
     info = BUILTIN["artuv"]
 
     def __init__(self, weights: str | None = None, max_vertices: int = 2000, iterations: int = 10,
-                 threads: int = 0, min_vertices: int = 5, gate_tolerance: float = 0.05):
+                 threads: int = 0, min_vertices: int = 5, gate_tolerance: float = 0.0):
         import time
 
         self.weights = str(weights or DEFAULT_WEIGHTS)
