@@ -32,7 +32,8 @@ COLUMNS = {
     "fam": ["distortion", "distortion_scale_free", "runtime_s", "runtime_total_s", "fragments", "conformal", "flipped_pct",
             "overlap_pct", "utilization", "seam_length", "rectangularity"],
     "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "ssim_artist_oriented", "l1_artist", "rectangularity",
-              "boundary_axis_alignment", "flipped_pct", "overlap_pct", "overlap_stacked_pct", "conformal", "fragments",
+              "boundary_axis_alignment", "boundary_axis_alignment_uv", "flipped_pct", "overlap_pct", "overlap_stacked_pct",
+              "conformal", "fragments",
               "runtime_s"],
 }
 COLUMNS["artuv-real"] = COLUMNS["artuv"]
@@ -71,8 +72,14 @@ DIFFERENCES = {
         "used UVPackMaster, which is much tighter, so utilization is lower across the board. Blender's "
         "CONCAVE packer (`--packer blender-concave`) was tighter here too (58.7% vs 45.9% on 11 meshes) but "
         "took 6.7 s per mesh on average (up to 36 s) against xatlas's 0.03 s.",
-        "Artist-level: the paper ran a user study; we cannot. `ssim_artist`, `l1_artist`, `rectangularity` "
-        "and `boundary_axis_alignment` are measurable proxies, not the study's score.",
+        "Artist-level: the paper ran a user study; we cannot. Our artist-likeness column is "
+        "`ssim_artist_oriented`: the SSIM of each chart against the artist's with the chart in the orientation "
+        "the method returned it (up to a quarter turn and a mirror, which no packer or artist convention "
+        "fixes), because the paper's \"horizontal and vertical\" islands are a matter of orientation. "
+        "`ssim_artist` removes any rotation first (Horn) and is kept as the shape-only column; "
+        "`boundary_axis_alignment_uv` is the share of boundary length along u or v as returned, "
+        "`boundary_axis_alignment` the same after turning each chart to its rectangle; with `l1_artist` and "
+        "`rectangularity` they are measurable proxies, not the study's score.",
         "Maya and 3DsMax are not available here; their rows (and ArtUV's) are the paper's. "
         "meshlab-voronoi is not in this table: on these small multi-part meshes it ran for minutes per mesh "
         "without finishing (the first five all passed 2 minutes), so a full run would take hours at the "
@@ -241,7 +248,7 @@ def _direction(m: str) -> str:
 
 #: (method, its initialisation): a refining method is also shown paired against what it starts from
 PAIRS = [("artuv", "blender-minstretch")]
-PAIR_METRICS = ["ssim_artist", "ssim_artist_oriented", "l1_artist", "distortion", "distortion_scale_free", "flipped_pct", "overlap_pct",
+PAIR_METRICS = ["ssim_artist", "ssim_artist_oriented", "boundary_axis_alignment_uv", "l1_artist", "distortion", "distortion_scale_free", "flipped_pct", "overlap_pct",
                 "utilization", "runtime_s"]
 
 

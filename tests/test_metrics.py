@@ -468,6 +468,9 @@ def test_axis_alignment_of_rotated_square_and_cube():
     c, s = math.cos(0.5), math.sin(0.5)
     out = metrics(flat(P, F, P @ np.array([[c, s], [-s, c]])))
     assert out["boundary_axis_alignment"] == pytest.approx(1.0)
+    # against the axes as returned, the square turned by 0.5 rad (28.6 deg) has no aligned edge
+    assert out["boundary_axis_alignment_uv"] == pytest.approx(0.0)
+    assert metrics(flat(P, F, P))["boundary_axis_alignment_uv"] == pytest.approx(1.0)
     assert metrics(cube_six_islands())["boundary_axis_alignment"] == pytest.approx(1.0)
     # an obtuse triangle: its minimum rectangle (area 2A) lies along its longest side only; that side aligns
     c, s = math.cos(0.7), math.sin(0.7)

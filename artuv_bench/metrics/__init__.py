@@ -107,6 +107,9 @@ METRICS: dict[str, MetricInfo] = dict([
     _m("boundary_axis_alignment", True, "", "neatness",
        "proxy: per chart, UV-length share of boundary edges within 5 deg of u or v after rotating the "
        "chart to its minimum-area bounding rectangle; mean over charts weighted by chart UV area"),
+    _m("boundary_axis_alignment_uv", True, "", "neatness",
+       "orientation-aware proxy: as boundary_axis_alignment, but against the u and v axes of the layout as "
+       "returned (before packing): a chart tidy but turned by 30 deg scores low"),
     _m("rectangularity", True, "", "neatness",
        "proxy: per chart, UV area / area of its minimum-area bounding rectangle (<= 1); mean over "
        "charts weighted by chart UV area"),
@@ -188,6 +191,8 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     if "neatness" in fam:
         rects = N.chart_rectangles(U, islands)
         vals.update(boundary_axis_alignment=N.boundary_axis_alignment(pos_id, U, islands, keys=keys, rects=rects),
+                    boundary_axis_alignment_uv=N.boundary_axis_alignment(
+                        pos_id, U, islands, keys=keys, rects=(np.zeros_like(rects[0]),) + tuple(rects[1:])),
                     rectangularity=N.rectangularity(U, islands, rects=rects))
     for n in wanted:
         out[n] = float(vals[n])
