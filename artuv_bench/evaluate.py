@@ -77,6 +77,8 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("ssim_artist_oriented", True, "", "orientation-aware proxy: as ssim_artist, but the method's chart "
                "keeps the orientation it was returned in, up to a quarter turn (and mirroring): an island "
                "turned by any other angle than the artist's scores lower", "neatness"),
+    MetricInfo("ssim_artist_placed", True, "", "orientation-aware proxy, strict: as ssim_artist with only "
+               "translation, uniform scale and mirroring removed (no turn at all, not even a quarter)", "neatness"),
     MetricInfo("l1_artist", False, "", "proxy: mean over charts of the aligned L1 to the artist UV", "neatness"),
 ]}
 ALL_METRICS = {**METRICS, **RUN_METRICS}
@@ -114,14 +116,14 @@ class EvalConfig:
                 "protocol": self.benchmark.protocol, "seams": self.seams, "pack": pk.as_dict()}
 
 
-def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, float, float]:
-    """Mean over charts (3+ faces) of SSIM (any rotation removed), aligned L1, and SSIM with the
-    orientation kept up to a quarter turn (``alignment="quarter"``), between the method's and the
-    artist's chart UVs."""
+def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, float, float, float]:
+    """Mean over charts (3+ faces) of SSIM (any rotation removed), aligned L1, SSIM with the
+    orientation kept up to a quarter turn (``alignment="quarter"``) and SSIM with the orientation
+    kept exactly (``translate_scale``), between the method's and the artist's chart UVs."""
     from .curate.score import ssim_score
     from .methods.charts import split_charts
 
-    ssims, l1s, oriented = [], [], []
+    ssims, l1s, oriented, placed = [], [], [], []
     for ch in split_charts(artist, seams):
         if len(ch.faces) < 3:
             continue
@@ -136,10 +138,12 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
         l1s.append(s["l1_aligned"])
         oriented.append(ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128,
                                    alignment="quarter")["ssim"])
+        placed.append(ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128,
+                                 alignment="translate_scale")["ssim"])
 
     def mean(x):
         return float(np.mean(x)) if x else float("nan")
-    return mean(ssims), mean(l1s), mean(oriented)
+    return mean(ssims), mean(l1s), mean(oriented), mean(placed)
 
 
 def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
@@ -174,8 +178,8 @@ def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, flo
     values.pop("distortion")
     values.update(compute_metrics(packed, names=list(PACKED)))
     if artist is not None and seams is not None:
-        values["ssim_artist"], values["l1_artist"], values["ssim_artist_oriented"] = \
-            artist_similarity(artist, raw, seams)
+        (values["ssim_artist"], values["l1_artist"], values["ssim_artist_oriented"],
+         values["ssim_artist_placed"]) = artist_similarity(artist, raw, seams)
     return values
 
 

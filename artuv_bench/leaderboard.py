@@ -31,7 +31,8 @@ from .stats import RESAMPLES, bootstrap_ci, overlapping_neighbours, paired_test
 COLUMNS = {
     "fam": ["distortion", "distortion_scale_free", "runtime_s", "runtime_total_s", "fragments", "conformal", "flipped_pct",
             "overlap_pct", "utilization", "seam_length", "rectangularity"],
-    "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "ssim_artist_oriented", "l1_artist", "rectangularity",
+    "artuv": ["distortion", "distortion_scale_free", "utilization", "ssim_artist", "ssim_artist_oriented", "ssim_artist_placed", "l1_artist",
+              "rectangularity",
               "boundary_axis_alignment", "boundary_axis_alignment_uv", "flipped_pct", "overlap_pct", "overlap_stacked_pct",
               "conformal", "fragments",
               "runtime_s"],
@@ -76,6 +77,7 @@ DIFFERENCES = {
         "`ssim_artist_oriented`: the SSIM of each chart against the artist's with the chart in the orientation "
         "the method returned it (up to a quarter turn and a mirror, which no packer or artist convention "
         "fixes), because the paper's \"horizontal and vertical\" islands are a matter of orientation. "
+        "`ssim_artist_placed` is the strict variant (no turn granted at all); "
         "`ssim_artist` removes any rotation first (Horn) and is kept as the shape-only column; "
         "`boundary_axis_alignment_uv` is the share of boundary length along u or v as returned, "
         "`boundary_axis_alignment` the same after turning each chart to its rectangle; with `l1_artist` and "

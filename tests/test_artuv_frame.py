@@ -83,6 +83,10 @@ def test_oriented_proxy_sees_a_turn_the_rotation_free_proxy_forgives():
     oriented90 = ssim_score(V, F, uv, turned90, resolution=64, alignment="quarter")["ssim"]
     assert free == pytest.approx(1.0, abs=1e-6) and oriented90 == pytest.approx(1.0, abs=1e-6)
     assert oriented30 < 0.8
+    # the strict variant grants no turn at all: a quarter turn of a 2:1 layout scores low too
+    placed90 = ssim_score(V, F, uv, turned90, resolution=64, alignment="translate_scale")["ssim"]
+    placed0 = ssim_score(V, F, uv, uv * 2 + 5, resolution=64, alignment="translate_scale")["ssim"]
+    assert placed90 < 0.8 and placed0 == pytest.approx(1.0, abs=1e-6)
 
 
 def test_quarter_turn_augmentation_turns_input_and_target_together():

@@ -53,7 +53,7 @@ def test_given_seams_protocol_uses_the_artist_charts(folder, tmp_path):
     _, art = run(folder, tmp_path, "artist", protocol="given_seams")
     a = art.set_index(["mesh", "metric"]).value
     assert a["cyl", "ssim_artist"] == pytest.approx(1.0) and a["cyl", "l1_artist"] == pytest.approx(0.0, abs=1e-9)
-    assert a["cyl", "ssim_artist_oriented"] == pytest.approx(1.0)
+    assert a["cyl", "ssim_artist_oriented"] == pytest.approx(1.0) and a["cyl", "ssim_artist_placed"] == pytest.approx(1.0)
     assert 0 < v["cyl", "ssim_artist_oriented"] <= v["cyl", "ssim_artist"] + 1e-9
 
 
