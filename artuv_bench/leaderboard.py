@@ -306,6 +306,50 @@ def paired_by_band(df: pd.DataFrame, benchmark: str, a: str, b: str, metrics: li
     return pd.concat(out, ignore_index=True) if out else pd.DataFrame()
 
 
+def pairwise(df: pd.DataFrame, benchmark: str, entries: list[str], metric: str) -> pd.DataFrame:
+    """Every ordered pair of ``entries`` on ``metric`` over the meshes both completed: the Wilcoxon
+    signed-rank p and the rank-biserial effect, signed so that > 0 favours the row's entry."""
+    d = df[(df["benchmark"] == benchmark) & (df["status"] == "ok") & (df["metric"] == metric)]
+    piv = d.pivot_table(index="mesh", columns="entry", values="value", aggfunc="first")
+    hib = metric_info(metric).higher_is_better
+    rows = []
+    for a in entries:
+        for b in entries:
+            if a == b or a not in piv or b not in piv:
+                continue
+            both = piv[[a, b]].dropna()
+            t = paired_test(both[a].to_numpy(), both[b].to_numpy())
+            rows.append({"a": a, "b": b, "n": len(both), "p_value": t.p_value,
+                         "effect": t.effect if hib else -t.effect})
+    return pd.DataFrame(rows)
+
+
+def _pairwise_markdown(df: pd.DataFrame, benchmark: str, agg: pd.DataFrame, main: str) -> list[str]:
+    out = []
+    for group in [p for p in ("full", "given seams", "own charts") if p in set(agg["protocol"])]:
+        entries = list(agg[(agg["protocol"] == group) & agg["rank"].notna()]["entry"])
+        if len(entries) < 2:
+            continue
+        t = pairwise(df, benchmark, entries, main)
+        if t.empty:
+            continue
+        cell = {(r["a"], r["b"]): r for r in t.to_dict("records")}
+        title = f"## Pairwise on `{main}`" + (f", {group}" if group != "full" else "")
+        out += [title, "",
+                "Row against column over the meshes both completed: the rank-biserial effect of the Wilcoxon "
+                f"signed-rank test (> 0: the row's method is better by `{main}`'s direction; +1: better on every "
+                "mesh that differs) and its two-sided p. Rows and columns in rank order.", ""]
+        rows = []
+        for a in entries:
+            cells = [a]
+            for b in entries:
+                r = cell.get((a, b))
+                cells.append("·" if a == b else MISSING if r is None else f"{fmt(r['effect'], 2)} (p {fmt(r['p_value'], 2)})")
+            rows.append(cells)
+        out += [_md_table(["", *entries], rows), ""]
+    return out
+
+
 def _paired_markdown(df: pd.DataFrame, benchmark: str) -> list[str]:
     out = []
     d_all = df[df["benchmark"] == benchmark]
@@ -391,6 +435,7 @@ def render_markdown(benchmark: str, agg: pd.DataFrame, mesh_table: pd.DataFrame,
             label = f"### {title.capitalize()}" + (f", {group}" if group != "full" else "")
             out += [label, "", _md_table(header, rows), ""]
     if df is not None:
+        out += _pairwise_markdown(df, benchmark, agg, metrics[0]) if not agg.empty else []
         out += _paired_markdown(df, benchmark)
     if rep:
         names = list(rep["metrics"])

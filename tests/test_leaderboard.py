@@ -109,6 +109,11 @@ def test_markdown_csv_parquet_and_reported_rows_kept_apart(results, tmp_path):
     assert f"| 3 ≈ | a | v1 | - | 3 / 0 | 3 [1, 8] |" in md
     assert "### Means" in md and f"| 3 ≈ | a | v1 | - | 3 / 0 | 4 [1, 8] |" in md
     assert "own charts" not in md                # one protocol (full): no split
+    # pairwise on the main metric: c (0.5 everywhere) against a (1, 3, 8): better on all 3 meshes,
+    # effect +1, exact two-sided p = 2/8
+    assert "## Pairwise on `distortion`" in md
+    row_c = next(line for line in md.splitlines() if line.startswith("| c | ·"))
+    assert "1 (p 0.25)" in row_c
     assert "failed: timeout" in md
     assert "## Reported in the paper, not run here" in md and "| XAtlas | 9.44 | 80.4 | 1292 |" in md
     assert "| bunny | 1 | 2 | 0.5 | 61.83 | 16.84 | 7.33 | 58.19 |" in md  # per mesh: ours, then reported
