@@ -408,6 +408,11 @@ def test_fold_check_catches_flips_and_self_overlap_without_flips():
     from artuv_bench.geometry import signed_areas_2d
     assert (np.sign(signed_areas_2d(rolled, Fs)) == np.sign(signed_areas_2d(flat, Fs))).all()
     assert folds(rolled, Fs, flat)
+    # the same overlapping pair, over a larger area: new overlap too
+    T = np.array([[0, 0], [1, 0], [0, 1]], float)
+    F2 = np.array([[0, 1, 2], [3, 4, 5]])
+    little, more = np.r_[T, T + [0.8, 0.0]], np.r_[T, T + [0.4, 0.0]]
+    assert folds(more, F2, little) and not folds(little, F2, more) and not folds(little, F2, little)
 
 
 def test_artuv_method_keeps_blenders_corners_on_a_chart_it_cannot_refine(tmp_path):

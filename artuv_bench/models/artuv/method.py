@@ -62,8 +62,8 @@ def folds(uv: np.ndarray, F: np.ndarray, reference: np.ndarray) -> bool:
     """True when ``uv`` folds where ``reference`` does not.
 
     Locally: a face has the opposite winding of the same face in ``reference``, or collapses.
-    Globally: the chart overlaps itself in more triangle pairs than ``reference`` does (a
-    chart can fold over itself with every face keeping its winding).
+    Globally: the chart overlaps itself in more triangle pairs than ``reference`` does, or over a
+    larger share of its area (a chart can fold over itself with every face keeping its winding).
     """
     from ...overlap import overlapping_pairs
 
@@ -71,7 +71,14 @@ def folds(uv: np.ndarray, F: np.ndarray, reference: np.ndarray) -> bool:
     scale = np.abs(a).mean() if len(a) else 0.0
     if len(a) and (not np.isfinite(a).all() or scale <= 0 or np.any(a * np.sign(r) <= 1e-9 * scale)):
         return True
-    return len(overlapping_pairs(uv, F)[0]) > len(overlapping_pairs(reference, F)[0])
+    pi, _, pa = overlapping_pairs(uv, F)
+    ri, _, ra = overlapping_pairs(reference, F)
+    if len(pi) > len(ri):
+        return True
+    # no new overlap either: the overlapped area, relative to the chart's area, may not grow
+    rel_pred = float(pa.sum()) / max(float(np.abs(a).sum()), 1e-300)
+    rel_ref = float(ra.sum()) / max(float(np.abs(r).sum()), 1e-300)
+    return rel_pred > rel_ref * (1 + 1e-6) + 1e-12
 
 
 def gate(V: np.ndarray, F: np.ndarray, pred: np.ndarray, init: np.ndarray, tolerance: float) -> str:
