@@ -48,6 +48,8 @@ RESULT_SCHEMA = pa.schema([
 RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("runtime_s", False, "s", "wall time of the method's unwrap call (seams excluded)", "run"),
     MetricInfo("seam_seconds", False, "s", "wall time of the seam provider (full protocol, seam-needing methods)", "run"),
+    MetricInfo("load_seconds", False, "s", "a model method's start-up (torch import, weights) before the timed "
+               "unwrap, from the method's load_seconds; not part of runtime_s", "run"),
     MetricInfo("runtime_total_s", False, "s", "runtime_s + seam_seconds: the whole pipeline of a method that "
                "needs a seam provider to cut its charts (equal to runtime_s otherwise)", "run"),
     MetricInfo("peak_memory_mb", False, "MB", "peak resident memory of the worker process", "run"),
@@ -185,7 +187,7 @@ def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, flo
 
 def pack_and_measure(path: str, UV, FUV, seams, pk: PackSettings, compare: bool):
     """Pack and measure one result; runs in a trusted process of the evaluation's own pool (Blender's
-    packer is not thread-safe, and this keeps metrics off the orchestrating threads' GIL).
+    packer is not thread-safe, and it keeps ``bpy`` out of the orchestrating process).
 
     ``compare``: the method kept the artist's charts, so the artist-similarity proxies apply.
     Returns ``(values, packed UV, packed FUV)``.
@@ -251,6 +253,8 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
     values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"],
                   runtime_total_s=res["seconds"] + res["seam_seconds"])
     values.update({k: v for k, v in (res.get("stats") or {}).items() if k in RUN_METRICS})  # declared method stats
+    if isinstance((res.get("info") or {}).get("load_seconds"), (int, float)):
+        values["load_seconds"] = float(res["info"]["load_seconds"])
     np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", UV=arrays["UV"], FUV=arrays["FUV"], UV_packed=packed_uv,
                         FUV_packed=packed_fuv, seams=arrays["seams"],
                         **{k: v for k, v in arrays.items() if k.startswith("chart_")})  # per-chart records

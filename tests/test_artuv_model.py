@@ -496,6 +496,7 @@ def test_evaluation_saves_the_branch_of_every_chart(tmp_path):
     import pandas as pd
     v = pd.read_parquet(rec["results"]).set_index("metric").value
     branches = saved["chart_branch"]
+    assert v["load_seconds"] > 0 and v["runtime_s"] > 0          # the start-up is recorded, apart from the unwrap
     assert len(branches) == 3 and sum(v[f"artuv_{k}_charts"] for k in ("refined", "fallback", "gated", "small",
                                                                         "skipped")) == 3
     for k in ("refined", "fallback", "gated", "small", "skipped"):

@@ -14,7 +14,8 @@ from artuv_bench.execution import EngineError, check_engine, map_shards
 from test_curate import make_corpus, tables
 
 ROOT = Path(__file__).resolve().parent.parent
-RUN_METRICS_VARY = {"runtime_s", "runtime_total_s", "seam_seconds", "peak_memory_mb", "pack_seconds", "metrics_seconds"}
+RUN_METRICS_VARY = {"runtime_s", "runtime_total_s", "load_seconds", "seam_seconds", "peak_memory_mb", "pack_seconds",
+                    "metrics_seconds"}
 
 distributed = pytest.importorskip("distributed")
 ray = pytest.importorskip("ray")

@@ -17,7 +17,7 @@ the attention is quadratic).  The counts are reported per mesh as run metrics
 (distortion), ``artuv_small_charts``, ``artuv_skipped_charts``), and per chart in the saved
 UVs (``_uv/<mesh>.npz``: ``chart_branch``, ``chart_vertices``, in ``split_charts`` order).
 The network is loaded when the method is made (torch import and weights: a few
-seconds, recorded in the run's ``info`` as ``load_seconds``), so ``runtime_s`` is
+seconds, recorded per mesh as the run metric ``load_seconds``), so ``runtime_s`` is
 Minimum Stretch plus inference, as a tool's start-up is not in its runtime either.
 """
 from __future__ import annotations
