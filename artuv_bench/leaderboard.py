@@ -104,7 +104,7 @@ def reported() -> dict:
 
 
 def metric_info(name: str):
-    from .evaluate import ALL_METRICS
+    from .metrics import ALL_METRICS
     return ALL_METRICS.get(name)
 
 
@@ -144,7 +144,7 @@ def main_metric(benchmark: str, runs: dict | None = None) -> str:
     """The benchmark's declared main metric (the registry's, else its run records'), checked
     against the metric registry."""
     from .benchmarks import BENCHMARKS
-    from .evaluate import ALL_METRICS
+    from .metrics import ALL_METRICS
 
     if benchmark in BENCHMARKS:
         name = BENCHMARKS[benchmark]().main_metric

@@ -530,3 +530,10 @@ def test_a_subset_of_metrics_equals_the_full_run():
     full = metrics(mesh)
     part = compute_metrics(mesh, names=["seam_length", "mips", "rectangularity"])
     assert part == {k: full[k] for k in part}
+
+
+def test_one_metric_registry_and_no_name_twice():
+    from artuv_bench.metrics import ALL_METRICS, METRICS, RUN_METRICS, _union
+    assert set(ALL_METRICS) == set(METRICS) | set(RUN_METRICS) and not set(METRICS) & set(RUN_METRICS)
+    with pytest.raises(ValueError, match="registered twice"):
+        _union(METRICS, {"distortion": METRICS["distortion"]})

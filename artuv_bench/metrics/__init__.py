@@ -201,3 +201,20 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
 
 __all__ = ["METRICS", "MetricInfo", "compute_metrics", "SIGMA_EPS", "PARTUV_AREA_CLIP", "AXIS_TOL_DEG",
            "OVERLAP_REL_TOL", "DEFAULT_TEXELS"]
+
+
+def _union(*registries: dict) -> dict:
+    """One registry of every metric: a name defined twice is an error."""
+    out: dict = {}
+    for reg in registries:
+        for name, info in reg.items():
+            if name in out:
+                raise ValueError(f"metric {name!r} is registered twice")
+            out[name] = info
+    return out
+
+
+from .run_metrics import RUN_METRICS  # noqa: E402  (it uses MetricInfo from above)
+
+#: every metric name a result row may carry, with its direction and description
+ALL_METRICS = _union(METRICS, RUN_METRICS)
