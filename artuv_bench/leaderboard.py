@@ -1,4 +1,4 @@
-"""Results folder -> published tables: ``leaderboards/<benchmark>.md``, ``.csv``, ``.parquet``.
+"""Results folder -> published tables: ``leaderboards/<benchmark>.md``, ``.csv``, ``.parquet`` (reading the folder: :mod:`.results`).
 
 The leaderboard is a function of the results folder (and of the paper's reported
 numbers in ``artuv_bench/data/reported.json``, which are shown beside ours and
@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from .results import MISSING, fmt, load_results, load_runs  # noqa: F401  (re-exported: the leaderboard's API)
 from .stats import RESAMPLES, bootstrap_ci, overlapping_neighbours, paired_test
 
 #: columns of the aggregate table per benchmark (the paper's first, then the field's)
@@ -96,7 +96,6 @@ DIFFERENCES["artuv-real"] = [
     "Realistic artist UVs reuse islands (mirrored halves, tiled trims): the artist's own `overlap_pct` "
     "is not zero, and `overlap_stacked_pct` can pass 100.",
 ] + DIFFERENCES["artuv"][1:3]
-MISSING = "–"
 
 
 def reported() -> dict:
@@ -107,33 +106,6 @@ def metric_info(name: str):
     from .metrics import ALL_METRICS
     return ALL_METRICS.get(name)
 
-
-def load_results(results: Path) -> pd.DataFrame:
-    """Every result row under ``results`` with an ``entry`` label per (method, config)."""
-    files = sorted(p for p in Path(results).glob("*/*/*/*.parquet") if not p.name.startswith("_"))
-    if not files:
-        return pd.DataFrame(columns=["benchmark", "method", "config", "mesh", "metric", "value", "status", "entry"])
-    df = pd.concat([pd.read_parquet(p) for p in files], ignore_index=True)
-    labels = {}
-    for (bench, method), g in df.groupby(["benchmark", "method"]):
-        configs = sorted(g["config"].unique())
-        for c in configs:
-            sub = g[g["config"] == c]
-            label = method
-            if len(configs) > 1:
-                prov = ",".join(sorted(set(sub["seam_provider"]) - {""})) or "-"
-                label = f"{method} [seams: {prov}; {c[:6]}]"
-            labels[(bench, method, c)] = label
-    df["entry"] = [labels[k] for k in zip(df["benchmark"], df["method"], df["config"])]
-    return df
-
-
-def load_runs(results: Path) -> dict[tuple[str, str, str], dict]:
-    runs = {}
-    for p in Path(results).glob("*/*/*/_run.json"):
-        rec = json.loads(p.read_text())
-        runs[(rec["benchmark"]["name"], rec["method"]["name"], rec["config_fingerprint"])] = rec
-    return runs
 
 
 #: the aggregated statistic that ranks a table (robust to the few meshes that dominate a mean)
@@ -223,18 +195,6 @@ def per_mesh(df: pd.DataFrame, benchmark: str, metric: str) -> pd.DataFrame:
             table.loc[mesh, entry] = float(v.iloc[0]) if len(v) and np.isfinite(v.iloc[0]) else np.nan
     table.index.name = "mesh"
     return table
-
-
-def fmt(x, digits: int = 4) -> str:
-    """Numbers to ``digits`` significant digits; missing (None, NaN) as :data:`MISSING`; strings as is."""
-    if isinstance(x, str):
-        return x
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return MISSING
-    x = float(x)
-    if abs(x) >= 10 ** digits:
-        return f"{x:.0f}"
-    return f"{x:.{digits}g}"
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> str:

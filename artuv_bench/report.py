@@ -203,7 +203,7 @@ def build_report(df: pd.DataFrame, results: Path, out: Path, reported: dict, max
     any shown metric of any method, and every thumbnail opening at full size (1024 px) on click
     (or from the address: ``#view=heat&zoom=<image id>``).  Static HTML that opens from disk."""
     from .benchmarks import load_mesh
-    from .leaderboard import fmt, load_runs
+    from .results import fmt, load_runs
 
     out.mkdir(parents=True, exist_ok=True)
     runs = load_runs(results)
