@@ -62,7 +62,7 @@ class Benchmark:
 
     def validate(self, data_root: Path | None) -> list[str]:
         """Problems with the local files (missing, wrong hash); empty when all is well."""
-        from .curate.ingest import sha256_file
+        from .store import sha256_file
 
         problems = []
         for m in self.meshes:
@@ -176,7 +176,7 @@ def excluded_objects(names) -> dict[str, str]:
 
 
 def custom(folder: str | Path, protocol: str = "full", name: str = "custom") -> Benchmark:
-    from .curate.ingest import sha256_file
+    from .store import sha256_file
     from .loaders import FORMATS
     from .sources import walk_files
 

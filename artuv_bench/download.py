@@ -42,6 +42,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from . import __version__
+from .store import sha256_file  # noqa: F401  (download verifies with the package's one file hash)
 
 DEFAULT_BASE_URL = "https://raw.githubusercontent.com"
 BASE_URL_ENV = "ARTUV_BENCH_DOWNLOAD_BASE"
@@ -220,14 +221,6 @@ def _safe_relpath(file: str) -> PurePosixPath | None:
     if not file or "\\" in file or p.is_absolute() or any(part in ("", ".", "..") for part in file.split("/")):
         return None
     return p
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(_CHUNK), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 # --------------------------------------------------------------------------------------------- results

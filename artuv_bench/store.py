@@ -86,6 +86,15 @@ def write_table(path: Path, table: pa.Table, schema: pa.Schema) -> dict:
     return _atomic_write(path, buf.getvalue().to_pybytes())
 
 
+def sha256_file(path: str | Path, chunk: int = 1 << 22) -> str:
+    """The sha256 of a file's bytes, read in chunks (the one file hash of the package)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
 def check_files(folder: Path, stamps: dict) -> tuple[list[str], list[str]]:
     """Compare the files named in a marker (relative to ``folder``) with their recorded size and sha256.
 
@@ -98,16 +107,13 @@ def check_files(folder: Path, stamps: dict) -> tuple[list[str], list[str]]:
             if path.stat().st_size != stamp["bytes"]:
                 damaged.append(str(path))
                 continue
-            h = hashlib.sha256()
-            with open(path, "rb") as fh:
-                while block := fh.read(1 << 22):
-                    h.update(block)
+            digest = sha256_file(path)
         except FileNotFoundError:
             missing.append(str(path))
             continue
         except OSError as exc:  # unreadable is not damaged: deleting it would be the wrong advice
             raise StoreError(f"cannot read {path} ({exc.strerror or exc}): make it readable and rerun") from exc
-        if h.hexdigest() != stamp["sha256"]:
+        if digest != stamp["sha256"]:
             damaged.append(str(path))
     return missing, damaged
 

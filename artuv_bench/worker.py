@@ -42,17 +42,17 @@ def _cached_seams(task: dict, provider: str, mesh):
     it took to compute them (also when read from the cache), so ``seam_seconds`` means the same
     either way.
     """
-    import hashlib
     import os
 
     from .seams import cache_key, get_provider, seams_of
+    from .store import sha256_file
 
     cache = task.get("seam_cache")
     options = dict(task.get("seam_options") or {})
     prov = get_provider(provider, **options)
     path = None
     if cache:
-        digest = hashlib.sha256(Path(task["mesh_path"]).read_bytes()).hexdigest()
+        digest = sha256_file(task["mesh_path"])
         path = Path(cache) / provider / f"{cache_key(prov, digest, options)}.npz"
         if path.is_file():
             z = np.load(path)

@@ -10,7 +10,6 @@ across runs.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 
@@ -18,6 +17,7 @@ import pyarrow as pa
 
 from ..loaders import FORMATS, load_object
 from ..mesh import MeshError
+from ..store import sha256_file  # noqa: F401  (also imported from here)
 from .base import STATUS_FIELDS, Stage, StageResult, status
 
 SOURCE_SCHEMA = pa.schema([
@@ -40,14 +40,6 @@ def _unreadable(rec: dict) -> MeshError:
         return MeshError("companion_file", f"a file that {owners[0]}{more} refers to; it is read with that model")
     what = f"'.{rec['format']}' files" if rec["format"] else "files without a suffix"
     return MeshError("unsupported_format", f"no loader reads {what}")
-
-
-def sha256_file(path: str, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 class Ingest(Stage):
