@@ -1,7 +1,7 @@
 """Cut-graph repair: add seams until every chart of the cut mesh is a topological disk.
 
 A chart is a disk when it is manifold, has one boundary loop and Euler
-characteristic 1 (:attr:`artuv_bench.methods.charts.Chart.is_disk`).  Seam sets
+characteristic 1 (:attr:`artuv_bench.charts.Chart.is_disk`).  Seam sets
 from a model or a segmentation often leave closed charts (a sphere with no
 seam), annuli (a washer's face), charts with handles (a mug with its handle) or
 non-manifold edges.  :func:`repair_cuts` adds seams, and only to charts that are
@@ -48,7 +48,7 @@ def _edges(F: np.ndarray, n: int):
 
 
 def chart_topology(Fc: np.ndarray, n_cut: int, labels: np.ndarray) -> dict[str, np.ndarray]:
-    """Per chart of a cut mesh (:func:`artuv_bench.methods.charts.cut`): vertices, edges, faces,
+    """Per chart of a cut mesh (:func:`artuv_bench.charts.cut`): vertices, edges, faces,
     Euler characteristic, boundary loops, non-manifold edges and ``is_disk``, all ``(C,)`` arrays.
 
     The same definitions as :func:`artuv_bench.islands.topology` on each chart, vectorised.
@@ -244,7 +244,7 @@ def repair_cuts(V: np.ndarray, F: np.ndarray, seams: np.ndarray, *, max_rounds: 
     ``(s, 2)`` welded vertex pairs; returns ``(s', 2) int64`` sorted unique pairs ``lo < hi``
     containing every input seam.  Charts that are disks already get no new seam.
     """
-    from .methods.charts import cut, edge_keys
+    from .charts import cut, edge_keys
 
     index, W = weld(np.asarray(V, dtype=np.float64))
     Fw = index[np.asarray(F, dtype=np.int64).reshape(-1, 3)]

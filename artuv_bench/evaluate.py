@@ -83,7 +83,7 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
     orientation kept up to a quarter turn (``alignment="quarter"``) and SSIM with the orientation
     kept exactly (``translate_scale``), between the method's and the artist's chart UVs."""
     from .curate.score import ssim_score
-    from .methods.charts import split_charts
+    from .charts import split_charts
 
     ssims, l1s, oriented, placed = [], [], [], []
     for ch in split_charts(artist, seams):
@@ -114,7 +114,7 @@ def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
     at 0, the chart counts, and whether every chart of each cut is a disk."""
     from .cutgraph import chart_topology
     from .loaders import weld
-    from .methods.charts import cut, uv_seams
+    from .charts import cut, uv_seams
     from .metrics.seam_quality import seam_quality
 
     mesh = load_mesh(Path(path))

@@ -3,7 +3,7 @@
 A provider is a small protocol of its own (:class:`SeamProvider`): an object with
 ``info: ProviderInfo`` (name, version, reference, ...) and
 ``seams(mesh) -> (s, 2) int64`` welded vertex pairs (see
-:mod:`artuv_bench.methods.charts`).  Built-ins are registered in :data:`PROVIDERS`
+:mod:`artuv_bench.charts`).  Built-ins are registered in :data:`PROVIDERS`
 (name -> info with a ``"module:factory"`` loader) and imported only when used;
 ``get_provider`` also takes any ``"module:factory"``.
 
@@ -66,7 +66,7 @@ class Artist:
 
     def seams(self, mesh: Mesh) -> np.ndarray:
         from .methods import MethodError
-        from .methods.charts import uv_seams
+        from .charts import uv_seams
 
         if not mesh.has_uv:
             raise MethodError("no_artist_uv", "the artist seam provider needs a mesh with UVs")
@@ -82,7 +82,7 @@ class FromMethod:
 
     def seams(self, mesh: Mesh) -> np.ndarray:
         from .methods import get_method
-        from .methods.charts import uv_seams
+        from .charts import uv_seams
 
         return uv_seams(get_method(self.method).unwrap(Mesh(mesh.V, mesh.F, name=mesh.name)))
 

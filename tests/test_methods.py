@@ -5,7 +5,7 @@ import pytest
 from artuv_bench.geometry import signed_areas_2d
 from artuv_bench.metrics import compute_metrics
 from artuv_bench.methods import BUILTIN, MethodError, get_method, method_infos
-from artuv_bench.methods.charts import uv_seams
+from artuv_bench.charts import uv_seams
 from artuv_bench.methods.external import read_obj_uv, write_obj
 from artuv_bench.mesh import Mesh
 from artuv_bench.shapes import bent_strip, cylinder_three_islands
@@ -80,7 +80,7 @@ def test_obj_exchange_round_trip(tmp_path):
 
 def test_cutting_along_uv_seams_recovers_the_artist_charts():
     from artuv_bench.islands import split_islands
-    from artuv_bench.methods.charts import split_charts
+    from artuv_bench.charts import split_charts
     from artuv_bench.shapes import cube_six_islands, mirrored_pair
     for m in (cylinder_three_islands(16), cube_six_islands(), mirrored_pair()):
         charts = split_charts(m, uv_seams(m))

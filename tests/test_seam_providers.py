@@ -11,7 +11,7 @@ from artuv_bench.cutgraph import chart_topology, repair_cuts
 from artuv_bench.islands import edge_counts
 from artuv_bench.loaders import weld
 from artuv_bench.methods import MethodError
-from artuv_bench.methods.charts import cut, edge_keys, split_charts, uv_seams
+from artuv_bench.charts import cut, edge_keys, split_charts, uv_seams
 from artuv_bench.mesh import Mesh
 from artuv_bench.metrics.seam_quality import seam_quality
 from artuv_bench.shapes import cube_six_islands, cylinder_three_islands, grid

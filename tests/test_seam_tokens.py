@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from artuv_bench.loaders import weld
-from artuv_bench.methods.charts import edge_keys, split_charts, uv_seams
+from artuv_bench.charts import edge_keys, split_charts, uv_seams
 from artuv_bench.mesh import Mesh
 from artuv_bench.models.seamgpt import tokens as T
 from artuv_bench.shapes import cube_six_islands, cylinder_three_islands, grid

@@ -15,7 +15,7 @@ import torch
 
 from artuv_bench.mesh import Mesh
 from artuv_bench.methods import MethodError
-from artuv_bench.methods.charts import split_charts
+from artuv_bench.charts import split_charts
 from artuv_bench.models.checkpoint import CheckpointError, save_checkpoint
 from artuv_bench.models.seamgpt.model import SeamGPT, SeamGPTConfig
 

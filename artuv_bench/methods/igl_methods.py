@@ -10,7 +10,7 @@ import numpy as np
 from ..geometry import signed_areas_2d, triangle_areas_3d
 from ..mesh import Mesh
 from . import BUILTIN, MethodError
-from .charts import Chart, assemble, layout_rows, split_charts
+from ..charts import Chart, assemble, layout_rows, split_charts
 
 
 def _unit_scale(uv: np.ndarray, ch: Chart) -> np.ndarray:

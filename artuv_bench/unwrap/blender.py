@@ -86,7 +86,7 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
         if len(me.vertices) != len(V) or len(me.polygons) != len(F):
             raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
         if seams is not None and len(seams):
-            from ..methods.charts import edge_keys
+            from ..charts import edge_keys
             ev = np.zeros(2 * len(me.edges), dtype=np.int32)
             me.edges.foreach_get("vertices", ev)
             me.edges.foreach_set("use_seam", np.isin(edge_keys(ev, len(V)), edge_keys(seams, len(V))))

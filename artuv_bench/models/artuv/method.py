@@ -126,7 +126,7 @@ class ArtUV:
     def unwrap(self, mesh, seams=None):
         from ...loaders import weld
         from ...methods.blender_methods import MinStretch, compact
-        from ...methods.charts import split_charts
+        from ...charts import split_charts
 
         if seams is None:
             raise MethodError("needs_seams", "artuv refines given charts; pass seams (or a seam provider on fam)")
@@ -162,7 +162,7 @@ class ArtUV:
                       "artuv_fallback_charts": float(branches["fallback"]),
                       "artuv_gated_charts": float(branches["gated"]), "artuv_small_charts": float(small),
                       "artuv_skipped_charts": float(len(charts) - len(todo) - small)}
-        # per chart (in the order of methods.charts.split_charts of the given seams), saved with the UVs
+        # per chart (in the order of charts.split_charts of the given seams), saved with the UVs
         self.per_chart = {"branch": np.array(branch_of, dtype="U8"),
                           "vertices": np.array([len(ch.V) for ch in charts], dtype=np.int64)}
         # charts side by side (the common packer repacks them), then shared UV vertices per (vertex, UV)

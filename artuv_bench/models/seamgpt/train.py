@@ -4,7 +4,7 @@ Data
     The artist seams of the curated objects: every ``ingest/`` row with status ``ok`` is loaded
     (:func:`artuv_bench.benchmarks.load_mesh`), welded (:func:`artuv_bench.loaders.weld`) and its
     seams are the boundaries of its UV islands on the welded mesh
-    (:func:`artuv_bench.methods.charts.uv_seams`).  Objects without UVs on every primitive, or
+    (:func:`artuv_bench.charts.uv_seams`).  Objects without UVs on every primitive, or
     whose file cannot be found or read, are skipped and counted in ``run.json``.  Every object of
     the test split of every benchmark (:func:`artuv_bench.benchmarks.all_test_objects`, by
     sha256) is excluded, and :func:`load_objects` asserts that none is left
@@ -196,7 +196,7 @@ def load_objects(curated: str | Path, exclude_sha256: set[str] | None = None) ->
 
     from ... import benchmarks
     from ...loaders import weld
-    from ...methods.charts import uv_seams
+    from ...charts import uv_seams
     from .tokens import normalize, tokenize
 
     curated = Path(curated)

@@ -15,9 +15,9 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..islands import topology
-from ..loaders import weld
-from ..mesh import Mesh
+from .islands import topology
+from .loaders import weld
+from .mesh import Mesh
 
 
 @dataclass
