@@ -65,7 +65,7 @@ class Artist:
         self.info = PROVIDERS["artist"]
 
     def seams(self, mesh: Mesh) -> np.ndarray:
-        from .methods import MethodError
+        from .errors import MethodError
         from .charts import uv_seams
 
         if not mesh.has_uv:
@@ -140,7 +140,7 @@ def get_provider(name: str, **options) -> SeamProvider:
     A built-in whose module or checkpoint is missing (``seamgpt`` until it is trained) raises
     ``MethodError("provider_unavailable", ...)``, which the worker records as a failure reason.
     """
-    from .methods import MethodError
+    from .errors import MethodError
 
     if name in PROVIDERS:
         spec = PROVIDERS[name].loader

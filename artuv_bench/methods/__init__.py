@@ -56,12 +56,7 @@ class Unwrapper(Protocol):
     def unwrap(self, mesh: Mesh, seams: np.ndarray | None = None) -> Mesh: ...
 
 
-class MethodError(RuntimeError):
-    """A method could not produce UVs for this mesh; ``reason`` is a stable code."""
-
-    def __init__(self, reason: str, detail: str = "") -> None:
-        super().__init__(f"{reason}: {detail}" if detail else reason)
-        self.reason, self.detail = reason, detail
+from ..errors import MethodError  # noqa: E402,F401  (defined apart; the methods' API re-exports it)
 
 
 def _m(name, version, needs_seams, reference, license, description, loader, default_seams=""):
