@@ -22,6 +22,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..mesh import Mesh
+from ..errors import MethodError  # noqa: F401  (defined apart; the methods' API re-exports it)
 
 ENTRY_POINT_GROUP = "artuv_bench.methods"
 
@@ -54,9 +55,6 @@ class Unwrapper(Protocol):
     info: MethodInfo
 
     def unwrap(self, mesh: Mesh, seams: np.ndarray | None = None) -> Mesh: ...
-
-
-from ..errors import MethodError  # noqa: E402,F401  (defined apart; the methods' API re-exports it)
 
 
 def _m(name, version, needs_seams, reference, license, description, loader, default_seams=""):
