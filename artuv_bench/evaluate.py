@@ -82,7 +82,7 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
     """Mean over charts (3+ faces) of SSIM (any rotation removed), aligned L1, SSIM with the
     orientation kept up to a quarter turn (``alignment="quarter"``) and SSIM with the orientation
     kept exactly (``translate_scale``), between the method's and the artist's chart UVs."""
-    from .curate.score import ssim_score
+    from .metrics.similarity import ssim_score
     from .charts import split_charts
 
     ssims, l1s, oriented, placed = [], [], [], []

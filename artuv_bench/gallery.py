@@ -4,7 +4,7 @@
 islands (all of them up to ``max_kept``, a deterministic sample beyond that) and a deterministic
 sample of ``rejected_per_reason`` rejected islands (or objects) for every reason of every stage.
 Each card shows the artist UV layout beside the unwrap (Minimum Stretch) layout when one exists,
-placed as the score stage placed them for SSIM (:func:`..curate.score.placed`, with the run's
+placed as the score stage placed them for SSIM (:func:`..metrics.similarity.placed`, with the run's
 ``[score] alignment`` and ``allow_reflection``) and drawn in one shared frame, faces coloured by their
 3D normal; with the island id, object, source, SSIM, the unwrap's and score's other columns and the
 reason it was rejected.
@@ -177,7 +177,7 @@ def thumbnails(V: np.ndarray, F: np.ndarray, uv: np.ndarray, uv_unwrap: np.ndarr
                size: int = THUMB, allow_reflection: bool = True, alignment: str = "rotate") -> list[np.ndarray]:
     """``[artist]`` or ``[artist, unwrap]`` placed as the score stage places them (:func:`placed`),
     ``(size, size, 3)`` each, in one shared frame (the unit square where the alignment uses it)."""
-    from .curate.score import placed
+    from .metrics.similarity import placed
 
     layouts, unit = [uv], False
     if uv_unwrap is not None and len(uv_unwrap) == len(uv) and np.isfinite(uv_unwrap).all():

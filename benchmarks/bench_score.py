@@ -383,7 +383,7 @@ def main() -> int:
         "What changed (outputs unchanged: this run compares every row of both paths, and "
         "`tests/test_align_score.py` checks each new piece against the old one bit for bit):",
         "",
-        "- SSIM (`artuv_bench.curate.score.structural_similarity`): scikit-image's value bit for bit, but the "
+        "- SSIM (`artuv_bench.metrics.similarity.structural_similarity`): scikit-image's value bit for bit, but the "
         "uniform filters and the SSIM map are computed only on the bounding box of both silhouettes grown by "
         "4 pixels. scipy's uniform filter is a running sum, so outside that box the filtered images are "
         "exactly 0 (above, left) or repeat the box's last row or column (below, right); the SSIM map is "

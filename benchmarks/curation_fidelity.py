@@ -92,7 +92,7 @@ def sample(run: Path, n: int, prefix: str = "") -> pd.DataFrame:
 def island_row(r: dict, only: tuple[str, ...] | None = None) -> dict:
     """Every layout and score of one island; with ``only``, just the base layouts' SSIMs under
     those variants (to extend a cache with new variants)."""
-    from artuv_bench.curate.score import ssim_score
+    from artuv_bench.metrics.similarity import ssim_score
     from artuv_bench.curate.split import island_arrays
     from artuv_bench.metrics.distortion import layout_distortion_scale_free as distortion_sf
     from artuv_bench.unwrap import NotConverged, UnwrapError, sd_energy, unwrap_chart

@@ -1,0 +1,224 @@
+"""Similarity of two UV layouts of one chart: the placement (alignment) and the rendered SSIM.
+
+Used by the curation's score stage (Minimum Stretch against the artist UV) and by the evaluation's
+artist proxies (a method's chart against the artist's).  See :func:`placed` for the alignments and
+:func:`ssim_score` for the score; :func:`structural_similarity` gives scikit-image's value bit for
+bit but filters only the bounding box of the drawn pixels.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..align import align, box_angle, quarter_turn_nearest
+from ..render import frame, render_uv
+
+
+def _ssim_map(x: np.ndarray, y: np.ndarray, win_size: int, data_range: float, K1: float = 0.01,
+              K2: float = 0.03) -> np.ndarray:
+    """scikit-image's SSIM map (uniform window, sample covariance), operation for operation.
+
+    Two shortcuts keep every value: ``filter(x * x)`` is ``filter(x)`` when ``x * x == x``
+    (a 0/1 silhouette), and ``ux * ux`` (in ``vx``) and ``ux ** 2`` (in ``B1``) are one product.
+    """
+    from scipy.ndimage import uniform_filter
+
+    NP = win_size ** x.ndim
+    cov_norm = NP / (NP - 1)
+    ux = uniform_filter(x, size=win_size)
+    uy = uniform_filter(y, size=win_size)
+    xx, yy = x * x, y * y
+    uxx = ux if np.array_equal(xx, x) else uniform_filter(xx, size=win_size)
+    uyy = uy if np.array_equal(yy, y) else uniform_filter(yy, size=win_size)
+    uxy = uniform_filter(np.multiply(x, y, out=xx), size=win_size)  # (xx's buffer reused)
+    ux2, uy2 = ux * ux, uy * uy
+    vx = uxx - ux2       # vx = cov_norm * (uxx - ux * ux)
+    vx *= cov_norm
+    vy = uyy - uy2
+    vy *= cov_norm
+    vxy = ux * uy        # vxy = cov_norm * (uxy - ux * uy)
+    np.subtract(uxy, vxy, out=vxy)
+    vxy *= cov_norm
+    R = data_range
+    C1 = (K1 * R) ** 2
+    C2 = (K2 * R) ** 2
+    A1 = ux              # A1 = 2 * ux * uy + C1 (ux, and uxx if it is ux, are not needed after this)
+    A1 *= 2
+    A1 *= uy
+    A1 += C1
+    A2 = vxy             # A2 = 2 * vxy + C2
+    A2 *= 2
+    A2 += C2
+    B1 = ux2             # B1 = ux ** 2 + uy ** 2 + C1
+    B1 += uy2
+    B1 += C1
+    B2 = vx              # B2 = vx + vy + C2
+    B2 += vy
+    B2 += C2
+    B1 *= B2             # D = B1 * B2
+    A1 *= A2
+    A1 /= B1             # S = (A1 * A2) / D
+    return A1
+
+
+def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float,
+                          channel_axis: int | None = None, win_size: int = 7) -> float:
+    """``skimage.metrics.structural_similarity(im1, im2, data_range=..., channel_axis=..., win_size=...)``
+    bit for bit, for images that are 0 outside a small part (renders on a blank background).
+
+    scipy's uniform filter is a running sum along each axis in turn: along a line it stays
+    exactly 0 until the window meets a nonzero pixel and, once the window has passed the last
+    one, it keeps its last value to the end of the line.  So the filtered images, filtered on
+    the bounding box of the nonzero pixels of both images grown by ``win_size // 2 + 1`` pixels,
+    are exactly 0 above and left of the box and repeat the box's last row and column below
+    and right of it (the box's own edges see only zeros, as the full image does there).  The SSIM
+    map is elementwise in the filtered images: it is exactly 1 where they are 0, and repeats
+    the box's edges below and right.  The map is rebuilt at full size and averaged as
+    scikit-image does, so the mean is the same sum in the same order.  Images without that
+    room, or not float64, go to scikit-image itself.
+    """
+    def skimage_ssim(*args, **kw):
+        from skimage.metrics import structural_similarity
+        return structural_similarity(*args, **kw)
+
+    if channel_axis is not None:  # as scikit-image: channel by channel, then the channels' mean
+        im1, im2 = np.moveaxis(im1, channel_axis, -1), np.moveaxis(im2, channel_axis, -1)
+        if im1.shape != im2.shape:
+            return skimage_ssim(im1, im2, data_range=data_range, channel_axis=-1, win_size=win_size)
+        mssim = np.empty(im1.shape[-1], dtype=np.float64)
+        for ch in range(len(mssim)):
+            mssim[ch] = structural_similarity(im1[..., ch], im2[..., ch], data_range=data_range,
+                                              win_size=win_size)
+        return mssim.mean()
+    reference = lambda: skimage_ssim(im1, im2, data_range=data_range, win_size=win_size)  # noqa: E731
+    if (im1.ndim != 2 or im1.shape != im2.shape or im1.dtype != np.float64 or im2.dtype != np.float64
+            or win_size % 2 != 1 or min(im1.shape) < win_size):
+        return reference()
+    pad = (win_size - 1) // 2
+    drawn = im1 != 0
+    drawn |= im2 != 0
+    rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+    S = np.ones(im1.shape)
+    if len(rows):
+        H, W = im1.shape
+        y0, y1 = max(rows[0] - pad - 1, 0), min(rows[-1] + pad + 2, H)
+        x0, x1 = max(cols[0] - pad - 1, 0), min(cols[-1] + pad + 2, W)
+        if y1 - y0 < win_size or x1 - x0 < win_size:
+            return reference()
+        box = _ssim_map(np.ascontiguousarray(im1[y0:y1, x0:x1]), np.ascontiguousarray(im2[y0:y1, x0:x1]),
+                        win_size, data_range)
+        S[y0:y1, x0:x1] = box
+        S[y1:, x0:x1] = box[-1]
+        S[y0:y1, x1:] = box[:, -1:]
+        S[y1:, x1:] = box[-1, -1]
+    return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
+
+
+ALIGNMENTS = ("none", "box", "translate_scale", "quarter", "axis", "rotate", "affine")
+SCORE_STYLES = ("silhouette", "normals", "both")
+
+
+def unit_tile(uv: np.ndarray) -> np.ndarray:
+    """Shift a layout by whole texture tiles so its box centre lies in ``[0, 1)^2``.
+
+    A tiling texture repeats every unit, so a whole-tile shift keeps what the island samples;
+    it puts islands laid out on other tiles (UDIM-style or repeated textures) where
+    ``alignment = "none"`` can see them.
+    """
+    centre = (uv.min(axis=0) + uv.max(axis=0)) / 2
+    return uv - np.floor(centre)
+
+
+def unit_box(uv: np.ndarray) -> np.ndarray:
+    """Translate and uniformly scale a layout into the unit square (its box's longer side = 1)."""
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    side = float((hi - lo).max()) or 1.0
+    return (uv - lo) / side + (1.0 - (hi - lo) / side) / 2
+
+
+def axis_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Normalised ``source`` turned to its box's axes, then by the quarter turn closest to ``target``.
+
+    What an automatic pipeline does to orientation (packers lay islands along their boxes),
+    with the artist's choice among the four box-aligned orientations granted: a layout that
+    differs from the artist's only by a box-aligned turn scores as identical.
+    """
+    from ..align import normalise
+
+    Q, P = normalise(source), normalise(target)
+    return quarter_turn_nearest(Q, P, box_angle(Q))
+
+
+def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignment: str,
+           allow_reflection: bool, horn=None) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+    """The two layouts as compared: ``(artist, unwrap, unit_frame, reflected)``.
+
+    ``none``: the artist UV where the artist put it (whole-tile shifted into the unit square,
+    :func:`unit_tile`) and the unwrap as its backend placed it in the unit square (fitted to
+    the square by its box, which is what Blender's own packing does to one island);
+    ``box``: each layout fitted to the unit square by its own box; ``translate_scale``:
+    both centred and scaled to RMS radius 1; ``quarter``: then the unwrap turned by the quarter
+    turn closest to the artist's, and no other angle (the orientation as returned counts, up to
+    the four orientations of the same box: the orientation-aware artist proxy); ``axis``: then the unwrap turned to its
+    minimum-area box's axes and by the quarter turn closest to the artist's
+    (:func:`axis_align`); ``rotate``: instead rotated onto the artist UV by any angle (Horn);
+    ``affine``: the least-squares affine map of the unwrap onto the artist UV (any rotation,
+    mirroring and non-uniform scale or shear: what is left is shape), both then normalised
+    by the artist UV's centre and RMS radius.  Mirroring (``allow_reflection``, by winding) applies to every alignment but
+    ``none``.  ``unit_frame``: render in the fixed unit-square frame rather than a frame
+    fitted around both.  ``horn``: the Horn :func:`~artuv_bench.align.align` of the same two
+    layouts with the same ``allow_reflection``, when the caller has it (not computed again).
+    """
+    from ..align import normalise
+    from ..geometry import orientation
+
+    if alignment not in ALIGNMENTS:
+        raise ValueError(f"unknown score alignment {alignment!r}; choose from {ALIGNMENTS}")
+    if alignment == "none":
+        return unit_tile(uv_artist), unit_box(uv_unwrap), True, False
+    reflected = horn.reflected if horn is not None else \
+        bool(allow_reflection and orientation(uv_unwrap, F) * orientation(uv_artist, F) < 0)
+    src = uv_unwrap * np.array([-1.0, 1.0]) if reflected else uv_unwrap
+    if alignment == "box":
+        return unit_box(uv_artist), unit_box(src), True, reflected
+    if alignment == "translate_scale":
+        return normalise(uv_artist), normalise(src), False, reflected
+    if alignment == "affine":
+        X = np.c_[uv_unwrap, np.ones(len(uv_unwrap))]
+        A, *_ = np.linalg.lstsq(X, uv_artist, rcond=None)
+        c = uv_artist.mean(axis=0)
+        r = float(np.sqrt(((uv_artist - c) ** 2).sum(axis=1).mean())) or 1.0
+        return (uv_artist - c) / r, (X @ A - c) / r, False, False
+    if alignment == "axis":
+        return normalise(uv_artist), axis_align(src, uv_artist), False, reflected
+    if alignment == "quarter":
+        P = normalise(uv_artist)
+        return P, quarter_turn_nearest(normalise(src), P), False, reflected
+    al = horn if horn is not None else align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
+    return al.target, al.source, False, al.reflected
+
+
+def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: np.ndarray, *,
+               resolution: int = 256, style: str = "silhouette", allow_reflection: bool = True,
+               margin_px: int = 4, alignment: str = "rotate") -> dict:
+    """Place both layouts (:func:`placed`), render both, SSIM.
+
+    Returns ``ssim`` and, whatever the alignment, the similarity fit of the unwrap onto the
+    artist UV: ``l1_aligned`` (mean per-vertex L1 after it, RMS-radius units),
+    ``rotation_deg`` (its rotation), ``reflected``.  ``style = "both"`` is the mean of the
+    silhouette and the normals SSIM.
+    """
+    if style not in SCORE_STYLES:
+        raise ValueError(f"unknown score style {style!r}; choose from {SCORE_STYLES}")
+    al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
+    target, source, unit, _ = placed(uv_unwrap, uv_artist, F, alignment, allow_reflection, horn=al)
+    if unit:
+        scale = float(resolution - 2 * margin_px)
+        origin = np.full(2, -margin_px / scale)
+    else:
+        origin, scale = frame(source, target, resolution=resolution, margin_px=margin_px)
+    values = []
+    for st in (("silhouette", "normals") if style == "both" else (style,)):
+        a, b = render_uv(np.stack([target, source]), F, resolution, style=st, V=V, origin=origin, scale=scale)
+        values.append(structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None))
+    return {"ssim": float(np.mean(values)), "l1_aligned": al.l1, "rotation_deg": al.angle_deg,
+            "reflected": al.reflected}
