@@ -29,13 +29,13 @@ provider's name in ``seam_provider``.
 """
 from __future__ import annotations
 
-import importlib
 from dataclasses import asdict, dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from .mesh import Mesh
+from .registry import unique
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ class VSA:
 
 
 _BPY = "Blender 5.0 (bpy 5.0.1)"
-PROVIDERS: dict[str, ProviderInfo] = {p.name: p for p in [
+PROVIDERS: dict[str, ProviderInfo] = unique([
     ProviderInfo("artist", "1", "the mesh's own artist UVs", "edges where the faces disagree in UV",
                  "artuv_bench.seams:Artist"),
     ProviderInfo("xatlas", "0.0.11", "github.com/jpcy/xatlas", "islands of xatlas's own UVs",
@@ -125,13 +125,14 @@ PROVIDERS: dict[str, ProviderInfo] = {p.name: p for p in [
     ProviderInfo("seamgpt", "?", "Li et al. 2025, SeamGPT (arXiv 2506.18824), as reproduced for ArtUV",
                  "autoregressive seam tokens decoded onto the mesh; needs a checkpoint",
                  "artuv_bench.models.seamgpt.provider:SeamGPTProvider", repaired=True),
-]}
+], "seam provider")
 DEFAULT_FULL = "xatlas"
 
 
 def _load(spec: str):
-    module, _, attr = spec.partition(":")
-    return getattr(importlib.import_module(module), attr)
+    from .registry import load_spec
+
+    return load_spec(spec, "a seam provider factory")
 
 
 def get_provider(name: str, **options) -> SeamProvider:

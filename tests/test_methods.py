@@ -97,3 +97,13 @@ def test_a_method_registered_twice_is_an_error():
     with pytest.raises(ValueError, match="registered twice"):
         _registry([a, a])
     assert list(_registry([a])) == ["x"]
+
+
+def test_module_attribute_specs_load_or_say_what_is_wrong():
+    from artuv_bench.registry import load_spec
+    import os.path
+    assert load_spec("os.path:join") is os.path.join
+    with pytest.raises(ValueError, match="'module:attribute'"):
+        load_spec("no_colon_here", "a hook")
+    with pytest.raises(ModuleNotFoundError):
+        load_spec("no_such_module_anywhere:f")

@@ -8,10 +8,10 @@ nothing is hand-picked and the dataset card says so.
 """
 from __future__ import annotations
 
-import importlib
 
 import pyarrow as pa
 
+from ..registry import load_spec
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 from .split import GEOMETRY_FIELDS, ISLAND_KEY_FIELDS
 
@@ -25,10 +25,7 @@ DATASET_SCHEMA = pa.schema([
 def load_hook(spec: str):
     if not spec:
         return None
-    module, _, func = spec.partition(":")
-    if not func:
-        raise ValueError(f"select hook {spec!r} must be 'module:function'")
-    return getattr(importlib.import_module(module), func)
+    return load_spec(spec, "a select hook function")
 
 
 class Select(Stage):

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..mesh import Mesh
 from ..errors import MethodError  # noqa: F401  (defined apart; the methods' API re-exports it)
+from ..registry import load_spec, unique
 
 ENTRY_POINT_GROUP = "artuv_bench.methods"
 
@@ -64,12 +65,7 @@ def _m(name, version, needs_seams, reference, license, description, loader, defa
 
 def _registry(infos) -> dict[str, MethodInfo]:
     """Name -> info; a name registered twice is an error, not a silent overwrite."""
-    out: dict[str, MethodInfo] = {}
-    for info in infos:
-        if info.name in out:
-            raise ValueError(f"method {info.name!r} is registered twice")
-        out[info.name] = info
-    return out
+    return unique(infos, "method")
 
 
 _BPY = "Blender 5.0 (bpy 5.0.1)"
@@ -106,8 +102,7 @@ BUILTIN: dict[str, MethodInfo] = _registry([
 
 
 def _load(spec: str):
-    module, _, attr = spec.partition(":")
-    return getattr(importlib.import_module(module), attr)
+    return load_spec(spec, "a method factory")
 
 
 def plugins() -> dict[str, object]:

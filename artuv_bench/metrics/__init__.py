@@ -205,13 +205,9 @@ __all__ = ["METRICS", "MetricInfo", "compute_metrics", "SIGMA_EPS", "PARTUV_AREA
 
 def _union(*registries: dict) -> dict:
     """One registry of every metric: a name defined twice is an error."""
-    out: dict = {}
-    for reg in registries:
-        for name, info in reg.items():
-            if name in out:
-                raise ValueError(f"metric {name!r} is registered twice")
-            out[name] = info
-    return out
+    from ..registry import unique
+
+    return unique([info for reg in registries for info in reg.values()], "metric")
 
 
 from .run_metrics import RUN_METRICS  # noqa: E402  (it uses MetricInfo from above)
