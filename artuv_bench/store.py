@@ -75,6 +75,10 @@ def _atomic_write(path: Path, data: bytes) -> dict:
     return _file_stamp(data)
 
 
+#: the package's one atomic file write (temp file beside the target, fsync, rename)
+atomic_write = _atomic_write
+
+
 def write_table(path: Path, table: pa.Table, schema: pa.Schema) -> dict:
     """Write ``table`` cast to ``schema`` atomically (temp file, fsync, rename); returns its size and sha256."""
     try:

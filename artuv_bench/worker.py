@@ -42,8 +42,6 @@ def _cached_seams(task: dict, provider: str, mesh):
     it took to compute them (also when read from the cache), so ``seam_seconds`` means the same
     either way.
     """
-    import os
-
     from .seams import cache_key, get_provider, seams_of
     from .store import sha256_file
 
@@ -61,10 +59,12 @@ def _cached_seams(task: dict, provider: str, mesh):
     seams = seams_of(prov, mesh)
     seconds = time.perf_counter() - t0
     if path is not None and not task.get("seam_cache_readonly"):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, seams=seams, seconds=seconds)
-        os.replace(tmp, path)
+        import io
+
+        from .store import atomic_write
+        buf = io.BytesIO()
+        np.savez(buf, seams=seams, seconds=seconds)
+        atomic_write(path, buf.getvalue())     # fsync and rename: a reader sees the old file or the new one
     return seams, seconds
 
 
