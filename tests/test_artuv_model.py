@@ -514,3 +514,35 @@ def test_model_card_is_written_from_the_run(tmp_path, monkeypatch):
     assert "pool `dataset`" in text and "quarter turn" in text and "canonical frame" in text
     assert "the paper's" in text and "islands better / worse" in text
     assert "`" + str(tmp_path) not in text               # no machine's absolute folders (made relative)
+
+
+def test_inputs_from_another_curation_and_validation_on_every_island(tmp_path, monkeypatch):
+    import pandas as pd
+
+    from artuv_bench.config import load_config
+    from artuv_bench.curate.runner import curate
+    from artuv_bench.embedded import write_embedded
+    from artuv_bench.models.artuv.data import load_islands
+
+    src = write_embedded(tmp_path / "src")
+    conv, ten = tmp_path / "conv", tmp_path / "ten"
+    curate(src, conv, load_config(overrides={"unwrap": {"iterations": 40}}), progress=False)
+    curate(src, ten, load_config(overrides={"unwrap": {"iterations": 10, "tolerance": 0}}), progress=False)
+    own = {i.island_id: i for i in load_islands(conv, exclude_sha256=set())}
+    other = {i.island_id: i for i in load_islands(conv, exclude_sha256=set(), init_from=ten)}
+    assert set(other) <= set(own) and other
+    unw = pd.read_parquet(ten / "unwrap").set_index("island_id")["uv_unwrap"]
+    for iid, isl in other.items():   # the same islands and targets, the other curation's inputs
+        assert np.array_equal(isl.uv_artist, own[iid].uv_artist)
+        assert np.allclose(isl.uv_init, np.asarray(unw[iid], float).reshape(-1, 2))
+    # a typo in a model override is an error, not a silent default
+    import artuv_bench.benchmarks as B
+    monkeypatch.setattr(B, "all_test_objects", lambda: set())
+    from artuv_bench.models.artuv.train import TrainConfig, train
+    with pytest.raises(ValueError, match="unknown ArtUV config keys"):
+        train(TrainConfig(data=str(conv), out=str(tmp_path / "bad"), steps=2, progress=False,
+                          model_overrides={**TINY, "w_silhuette": 0}))
+    # validation on every scored island of the validation objects, inputs from the other curation
+    s = _train(conv, tmp_path / "run", 2, init_from=str(ten), val_pool="scored")
+    assert s["init_from"] == str(ten) and s["input_iterations"]["max"] == 10
+    assert s["n_val"] >= 1 and s["frame"] == "canonical" and s["augment"] == "quarter"
