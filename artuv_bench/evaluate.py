@@ -121,9 +121,9 @@ def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
     ref = uv_seams(mesh)
     q = seam_quality(mesh.V, mesh.F, seams, ref)
     exact = seam_quality(mesh.V, mesh.F, seams, ref, 0.0)
+    index, W = weld(mesh.V)                  # welded once, for both cuts
 
     def disks(s):
-        index, W = weld(mesh.V)
         Fc, vert_of, labels = cut(index[mesh.F], len(W), s)
         return float(chart_topology(Fc, len(vert_of), labels)["is_disk"].all())
     return {"seam_precision": q["precision"], "seam_recall": q["recall"], "seam_f1": q["f1"],

@@ -133,7 +133,7 @@ class ArtUV:
         init = MinStretch(iterations=self.iterations).unwrap(mesh, seams)
         charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
         corner = init.UV[init.FUV]                         # (m, 3, 2) Blender's corner UVs
-        q_init, todo, small = [], [], 0
+        q_init, todo = [], []
         branch_of = ["skipped"] * len(charts)
         for k, ch in enumerate(charts):
             q = np.zeros((len(ch.V), 2))
@@ -145,23 +145,18 @@ class ArtUV:
             # otherwise (a non-disk chart Blender cut its own way) the chart keeps Blender's corners
             consistent = size > 0 and np.abs(q[ch.F] - c).max() <= 1e-9 * size
             if consistent and len(ch.V) < self.min_vertices and len(ch.F) > 0:
-                small += 1
                 branch_of[k] = "small"
             elif consistent and 3 <= len(ch.V) <= self.max_vertices and len(ch.F) > 0:
                 todo.append(k)
         preds = predict_charts(self.net, [(charts[k].V, charts[k].F, q_init[k]) for k in todo])
         chart_corners = [corner[ch.faces] for ch in charts]
-        branches = {"refined": 0, "fallback": 0, "gated": 0}
         for k, p in zip(todo, preds):
-            branch = gate(charts[k].V, charts[k].F, p, q_init[k], self.gate_tolerance)
-            branches[branch] += 1
-            branch_of[k] = branch
-            if branch == "refined":
+            branch_of[k] = gate(charts[k].V, charts[k].F, p, q_init[k], self.gate_tolerance)
+            if branch_of[k] == "refined":
                 chart_corners[k] = p[charts[k].F]
-        self.stats = {"artuv_refined_charts": float(branches["refined"]),
-                      "artuv_fallback_charts": float(branches["fallback"]),
-                      "artuv_gated_charts": float(branches["gated"]), "artuv_small_charts": float(small),
-                      "artuv_skipped_charts": float(len(charts) - len(todo) - small)}
+        # the counts per branch are the run metrics: derived from the per-chart record
+        self.stats = {f"artuv_{b}_charts": float(branch_of.count(b))
+                      for b in ("refined", "fallback", "gated", "small", "skipped")}
         # per chart (in the order of charts.split_charts of the given seams), saved with the UVs
         self.per_chart = {"branch": np.array(branch_of, dtype="U8"),
                           "vertices": np.array([len(ch.V) for ch in charts], dtype=np.int64)}
