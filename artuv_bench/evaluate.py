@@ -82,6 +82,7 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
     """Mean over charts (3+ faces) of SSIM (any rotation removed), aligned L1, SSIM with the
     orientation kept up to a quarter turn (``alignment="quarter"``) and SSIM with the orientation
     kept exactly (``translate_scale``), between the method's and the artist's chart UVs."""
+    from .align import align
     from .metrics.similarity import ssim_score
     from .charts import split_charts
 
@@ -95,13 +96,13 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
         corners[flat_local] = np.arange(len(flat_local))
         fa = artist.FUV[ch.faces].reshape(-1)[corners]
         fm = method_mesh.FUV[ch.faces].reshape(-1)[corners]
-        s = ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128)
+        ua, um = artist.UV[fa], method_mesh.UV[fm]
+        horn = align(um, ua, ch.F, allow_reflection=True)   # one Horn fit, for the three placements
+        s = ssim_score(ch.V, ch.F, ua, um, resolution=128, horn=horn)
         ssims.append(s["ssim"])
         l1s.append(s["l1_aligned"])
-        oriented.append(ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128,
-                                   alignment="quarter")["ssim"])
-        placed.append(ssim_score(ch.V, ch.F, artist.UV[fa], method_mesh.UV[fm], resolution=128,
-                                 alignment="translate_scale")["ssim"])
+        oriented.append(ssim_score(ch.V, ch.F, ua, um, resolution=128, alignment="quarter", horn=horn)["ssim"])
+        placed.append(ssim_score(ch.V, ch.F, ua, um, resolution=128, alignment="translate_scale", horn=horn)["ssim"])
 
     def mean(x):
         return float(np.mean(x)) if x else float("nan")

@@ -199,17 +199,18 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
 
 def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: np.ndarray, *,
                resolution: int = 256, style: str = "silhouette", allow_reflection: bool = True,
-               margin_px: int = 4, alignment: str = "rotate") -> dict:
+               margin_px: int = 4, alignment: str = "rotate", horn=None) -> dict:
     """Place both layouts (:func:`placed`), render both, SSIM.
 
     Returns ``ssim`` and, whatever the alignment, the similarity fit of the unwrap onto the
     artist UV: ``l1_aligned`` (mean per-vertex L1 after it, RMS-radius units),
     ``rotation_deg`` (its rotation), ``reflected``.  ``style = "both"`` is the mean of the
-    silhouette and the normals SSIM.
+    silhouette and the normals SSIM.  ``horn``: the :func:`~artuv_bench.align.align` of the same two
+    layouts with the same ``allow_reflection``, when the caller scores them under several alignments.
     """
     if style not in SCORE_STYLES:
         raise ValueError(f"unknown score style {style!r}; choose from {SCORE_STYLES}")
-    al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
+    al = horn if horn is not None else align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
     target, source, unit, _ = placed(uv_unwrap, uv_artist, F, alignment, allow_reflection, horn=al)
     if unit:
         scale = float(resolution - 2 * margin_px)
