@@ -187,7 +187,8 @@ def _engine_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler to use, e.g. tcp://10.0.0.5:8786 (--backend dask; default: a local cluster)")
     p.add_argument("--address", metavar="ADDRESS",
-                   help="Ray cluster to join, e.g. 10.0.0.5:6379 or auto (--backend ray; default: a local instance)")
+                   help="Ray cluster to join, e.g. 10.0.0.5:6379 or auto, or local to start a local instance, which listens "
+                        "on all interfaces (--backend ray; docs/scaling.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:

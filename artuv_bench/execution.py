@@ -18,15 +18,26 @@ shard redone after a lost worker is written whole, once, with the same bytes.
   ``LocalCluster`` of ``jobs`` single-threaded worker processes is started on
   127.0.0.1 (``bpy`` is not thread-safe) and closed afterwards.
 - ``ray``: ``address="host:6379"`` (or ``"auto"``) joins that cluster; without it, a
-  Ray session already started in this process is used, else a local instance with
-  ``num_cpus=jobs`` on 127.0.0.1 (no dashboard, no usage reporting) is started and
-  shut down afterwards.  Every task asks for one CPU.
+  Ray session already started in this process is used.  ``address="local"`` starts a
+  local instance with ``num_cpus=jobs`` (no dashboard, no usage reporting, its own auth
+  token and temp folder) and shuts it down afterwards.  Every task asks for one CPU.
+
+A local Ray is not started by default, because it cannot be kept on loopback: with
+Ray 2.61 its GCS, raylet and worker gRPC servers listen on all interfaces (``::``) and its
+runtime-env agent on the machine's address, whatever node address is given (measured;
+``tests/test_backends.py`` checks it, so a Ray that fixes this fails that test and the
+refusal can go).  ``address="local"`` is the explicit choice to accept that; the servers
+then require a token made for the run and held only in the environment, and nothing is
+written to ``~/.ray``.  Dask's ``LocalCluster`` listens on 127.0.0.1 only (tested).
 """
 from __future__ import annotations
 
 import contextlib
 import os
+import secrets
+import shutil
 import sys
+import tempfile
 from typing import Any, Callable, Iterable, Sequence
 
 BACKENDS = ("loky", "dask", "ray")
@@ -191,9 +202,27 @@ class DaskEngine(Engine):
 
 
 def _ray_env() -> None:
-    """No usage reporting: a local Ray must not reach out to the network.  (Started with node address
-    127.0.0.1 it connects only to local peers; its gRPC servers still listen on all interfaces.)"""
+    """No usage reporting: a local Ray must not reach out to the network."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+
+
+#: the ``address`` that starts a local Ray instance (Ray's own name for it)
+RAY_LOCAL = "local"
+
+RAY_LOCAL_REFUSED = (
+    "--backend ray without --address does not start a local Ray instance: its gRPC servers listen on all "
+    "network interfaces, not only 127.0.0.1 (docs/scaling.md). Use --backend loky or dask on one machine "
+    "(loopback only), join a cluster with --address HOST:6379, or pass --address local to start a local "
+    "instance anyway (it gets its own auth token and temp folder)")
+
+
+def listening_sockets(pids: Iterable[int]) -> list[tuple[str, int, int]]:
+    """``(ip, port, pid)`` of every TCP socket in LISTEN state owned by one of ``pids``."""
+    import psutil
+
+    pids = set(pids)
+    return sorted((c.laddr.ip, c.laddr.port, c.pid) for c in psutil.net_connections(kind="tcp")
+                  if c.status == psutil.CONN_LISTEN and c.pid in pids)
 
 
 class RayEngine(Engine):
@@ -209,19 +238,47 @@ class RayEngine(Engine):
                               "(or pip install 'artuv-bench[distributed]')") from None
         self.ray = ray
         self.owned = False
+        self.temp_dir: str | None = None
+        self._saved_env: dict[str, str | None] = {}
         if not ray.is_initialized():
+            if not address:
+                raise EngineError(RAY_LOCAL_REFUSED)
             try:
-                if address:
-                    ray.init(address=address, log_to_driver=False, configure_logging=False)
+                if address == RAY_LOCAL:
+                    self._start_local(jobs)
                 else:
-                    ray.init(address="local", num_cpus=jobs, include_dashboard=False, log_to_driver=False,
-                             configure_logging=False, _node_ip_address="127.0.0.1")
+                    ray.init(address=address, log_to_driver=False, configure_logging=False)
             except (ConnectionError, RuntimeError, ValueError) as exc:
-                where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+                self._restore()
+                where = f"the Ray cluster at {address}" if address != RAY_LOCAL else "a local Ray instance"
                 raise EngineError(f"could not start or join {where} ({str(exc).splitlines()[0][:300]}); "
                                   "check the address (`ray start --head` prints it, e.g. 10.0.0.5:6379)") from None
             self.owned = True
         self.remote = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES, retry_exceptions=False)(_call)
+
+    def _start_local(self, jobs: int) -> None:
+        """A local instance whose files stay in a temp folder and whose token lives only in the
+        environment of this process and its children (Ray would otherwise write ``~/.ray/auth_token``)."""
+        self.temp_dir = tempfile.mkdtemp(prefix="artuv-ray-")
+        for key, value in {"RAY_AUTH_TOKEN": secrets.token_hex(32), "RAY_AUTH_TOKEN_PATH": None}.items():
+            self._saved_env[key] = os.environ.get(key)
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        self.ray.init(address=RAY_LOCAL, num_cpus=jobs, include_dashboard=False, log_to_driver=False,
+                      configure_logging=False, _node_ip_address="127.0.0.1", _temp_dir=self.temp_dir)
+
+    def _restore(self) -> None:
+        for key, value in self._saved_env.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        self._saved_env = {}
+        if self.temp_dir:
+            shutil.rmtree(self.temp_dir, ignore_errors=True)
+            self.temp_dir = None
 
     def map(self, fn, items, on_done=None):
         ray = self.ray
@@ -260,6 +317,7 @@ class RayEngine(Engine):
     def close(self):
         if self.owned:
             self.ray.shutdown()
+            self._restore()
 
     def describe(self):
         cpus = int(self.ray.cluster_resources().get("CPU", 0))

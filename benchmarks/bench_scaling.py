@@ -78,7 +78,7 @@ def task_overhead(n: int = 400) -> dict[str, float]:
 
     out = {}
     for backend in ("loky", "dask", "ray"):
-        with open_engine(backend, 2) as engine:
+        with open_engine(backend, 2, address="local" if backend == "ray" else None) as engine:
             engine.map(_noop, range(20))
             t0 = time.perf_counter()
             engine.map(_noop, range(n))

@@ -53,11 +53,11 @@ def dask_scheduler():
 
 @pytest.fixture(scope="module")
 def ray_session():
-    """``--backend ray`` alone: the engine starts a local Ray instance on 127.0.0.1 (two CPUs, no dashboard,
+    """``--backend ray --address local``: the engine starts a local Ray instance (two CPUs, no dashboard,
     no usage reporting) and keeps it for the module; the engines opened by the tests reuse it."""
     from artuv_bench.execution import open_engine
 
-    engine = open_engine("ray", 2)
+    engine = open_engine("ray", 2, address="local")
     assert engine.owned and engine.describe() == "ray (2 CPUs)"
     yield ray.get_runtime_context().gcs_address
     engine.close()
@@ -207,3 +207,71 @@ def test_evaluation_rows_are_identical_on_every_engine(tmp_path, dask_scheduler,
     assert len(got["loky-1"]) > 10
     for name, df in got.items():
         pd.testing.assert_frame_equal(df, got["loky-1"], check_exact=True, obj=name)
+
+
+SOCKETS_OF_A_LOCAL_ENGINE = """
+import json, os, sys, psutil
+from artuv_bench.execution import EngineError, listening_sockets, open_engine
+backend = sys.argv[1]
+out = {}
+if backend == "ray":
+    try:
+        open_engine("ray", 1)
+    except EngineError as exc:
+        out["refused"] = str(exc)
+engine = open_engine(backend, 2, address="local" if backend == "ray" else None)
+assert engine.map(abs, [-1, -2, -3]) == [1, 2, 3]
+me = psutil.Process()
+out["sockets"] = listening_sockets([me.pid] + [p.pid for p in me.children(recursive=True)])
+out["temp_dir"] = getattr(engine, "temp_dir", None)
+engine.close()
+out["token_after_close"] = os.environ.get("RAY_AUTH_TOKEN")
+print(json.dumps(out))
+"""
+
+
+def _local_engine_sockets(backend: str, home: Path) -> dict:
+    import json
+
+    env = {**os.environ, "HOME": str(home), "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_AUTH_TOKEN", None)
+    proc = subprocess.run([sys.executable, "-c", SOCKETS_OF_A_LOCAL_ENGINE, backend], capture_output=True,
+                          text=True, timeout=300, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+LOOPBACK = ("127.0.0.1", "::1")
+
+
+def test_a_local_dask_cluster_listens_on_loopback_only(tmp_path):
+    """Every listening socket of the driver and its local cluster (scheduler, nanny and worker
+    processes) is bound to 127.0.0.1."""
+    got = _local_engine_sockets("dask", tmp_path)
+    assert got["sockets"], "the scheduler listens somewhere"
+    assert all(ip in LOOPBACK for ip, _port, _pid in got["sockets"]), got["sockets"]
+
+
+def test_a_local_ray_is_started_only_when_asked_and_leaves_nothing_behind(tmp_path):
+    """Ray's servers cannot be kept on loopback (this Ray binds its gRPC servers to every interface
+    whatever node address it is given), so ``--backend ray`` alone refuses to start one, and
+    ``--address local`` starts one whose token and files stay out of ``~/.ray`` and are gone after.
+    The last assertion records the reason for the refusal: when a Ray release keeps every server on
+    loopback it fails, and the refusal can be lifted."""
+    got = _local_engine_sockets("ray", tmp_path)
+    assert "--address local" in got["refused"] and "all network interfaces" in got["refused"]
+    assert list(tmp_path.iterdir()) == []           # no ~/.ray/auth_token, nothing else in HOME
+    assert got["temp_dir"] and not Path(got["temp_dir"]).exists()
+    assert got["token_after_close"] is None
+    assert any(ip not in LOOPBACK for ip, _port, _pid in got["sockets"]), got["sockets"]
+
+
+def test_the_cli_refuses_a_local_ray_without_address_local(corpus, tmp_path):
+    """From a new driver (this process may hold the module's Ray session, which would be reused)."""
+    env = {**os.environ, "HOME": str(tmp_path), "RAY_USAGE_STATS_ENABLED": "0"}
+    proc = subprocess.run([sys.executable, "-m", "artuv_bench.cli", "curate", str(corpus), "--out",
+                           str(tmp_path / "o"), "--backend", "ray", "--quiet"], capture_output=True, text=True,
+                          timeout=300, env=env, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    assert "--address local" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / ".ray").exists()
