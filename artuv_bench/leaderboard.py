@@ -354,6 +354,41 @@ def _paired_one(df: pd.DataFrame, benchmark: str, a: str, b: str, provider: str)
     return out
 
 
+def broken_charts(df: pd.DataFrame, benchmark: str) -> pd.DataFrame:
+    """Per entry with Blender's chart check (``blender_charts`` rows): charts, retried, still broken,
+    the rate, and the meshes that kept a broken chart."""
+    d = df[(df["benchmark"] == benchmark) & (df["status"] == "ok")
+           & df["metric"].isin(["blender_charts", "blender_charts_retried", "blender_charts_failed"])]
+    if d.empty:
+        return pd.DataFrame()
+    key = "entry" if "entry" in d else "method"
+    rows = []
+    for (entry, prov), g in d.groupby([key, "seam_provider"], dropna=False, sort=True):
+        piv = g.pivot_table(index="mesh", columns="metric", values="value", aggfunc="first").fillna(0.0)
+        charts = float(piv.get("blender_charts", pd.Series(dtype=float)).sum())
+        failed = piv.get("blender_charts_failed", pd.Series(0.0, index=piv.index))
+        rows.append({"entry": entry, "seam_provider": prov or "", "meshes": len(piv), "charts": int(charts),
+                     "retried": int(piv.get("blender_charts_retried", pd.Series(dtype=float)).sum()),
+                     "failed": int(failed.sum()), "rate_pct": 100.0 * failed.sum() / charts if charts else 0.0,
+                     "meshes_failed": ", ".join(sorted(failed.index[failed > 0]))})
+    return pd.DataFrame(rows)
+
+
+def _broken_charts_markdown(df: pd.DataFrame, benchmark: str) -> list[str]:
+    t = broken_charts(df, benchmark)
+    if t.empty:
+        return []
+    out = ["## Broken charts of the Blender methods", "",
+           "Every chart of a Blender layout is checked (NaN, collapsed, folded over 1% of its area, or cut by "
+           "Blender where no seam is; docs/evaluation.md) and a broken one is unwrapped once more, alone. "
+           "`failed`: charts still broken after that retry, kept as Blender left them and measured like the rest.",
+           ""]
+    rows = [[r["entry"], r["seam_provider"] or "-", str(r["meshes"]), str(r["charts"]), str(r["retried"]),
+             str(r["failed"]), fmt(r["rate_pct"], 3), r["meshes_failed"] or "-"] for r in t.to_dict("records")]
+    return out + [_md_table(["method", "seams", "meshes", "charts", "retried", "failed", "failed %",
+                             "meshes with a failed chart"], rows), ""]
+
+
 def render_markdown(benchmark: str, agg: pd.DataFrame, mesh_table: pd.DataFrame, metrics: list[str],
                     provenance: dict, rep: dict | None, df: pd.DataFrame | None = None) -> str:
     out = [f"# Leaderboard: {benchmark}", "",
@@ -397,6 +432,7 @@ def render_markdown(benchmark: str, agg: pd.DataFrame, mesh_table: pd.DataFrame,
     if df is not None:
         out += _pairwise_markdown(df, benchmark, agg, metrics[0]) if not agg.empty else []
         out += _paired_markdown(df, benchmark)
+        out += _broken_charts_markdown(df, benchmark)
     if rep:
         names = list(rep["metrics"])
         out += ["## Reported in the paper, not run here", "",

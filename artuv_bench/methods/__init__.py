@@ -68,7 +68,7 @@ def _registry(infos) -> dict[str, MethodInfo]:
     return unique(infos, "method")
 
 
-_BPY = "Blender 5.0 (bpy 5.0.1)"
+_BPY = "Blender 5.0 (bpy 5.0.1), charts checked and retried (1)"
 BUILTIN: dict[str, MethodInfo] = _registry([
     _m("xatlas", "0.0.11", False, "github.com/jpcy/xatlas", "MIT",
        "xatlas charting + parameterization (its own packing)", "artuv_bench.methods.xatlas_method:XAtlas"),
@@ -91,7 +91,7 @@ BUILTIN: dict[str, MethodInfo] = _registry([
     _m("artist", "1", True, "the mesh's own artist UVs (the paper's Artist-manual row)", "per mesh",
        "returns the input UVs unchanged", "artuv_bench.methods.artist:Artist"),
     # the full ArtUV pipeline cuts with SeamGPT (the paper's Sec. 4.1) unless told otherwise
-    _m("artuv", "small-5", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
+    _m("artuv", "small-5.1", True, "Chen et al. 2025, ArtUV (Sec. 4.2), reimplemented and trained here", "project",
        "Minimum Stretch (10 iterations) per chart, then the ArtUV network in its canonical frame, then a gate "
        "(no folds, no new self-overlap, no more distortion than the input); --weights PATH",
        "artuv_bench.models.artuv.method:ArtUV", default_seams="seamgpt"),

@@ -26,6 +26,12 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("artuv_small_charts", False, "", "charts below the ArtUV training's minimum size (initialisation "
                "kept, not predicted)", "run"),
     MetricInfo("artuv_skipped_charts", False, "", "charts over the ArtUV size limit (initialisation kept)", "run"),
+    MetricInfo("blender_charts", False, "", "Blender methods: charts of the layout (given seams, or the ones "
+               "Smart Project cut)", "run"),
+    MetricInfo("blender_charts_retried", False, "", "Blender methods: charts that came back broken (NaN, collapsed, "
+               "folded over 1% of their area, or cut by the solver) and were unwrapped again", "run"),
+    MetricInfo("blender_charts_failed", False, "", "Blender methods: charts still broken after the retry (kept as "
+               "Blender left them; their reasons are saved per chart with the UVs)", "run"),
     MetricInfo("seam_precision", True, "", "seam providers: share of the provider's seam edges within the "
                "tolerance (1% of the bounding-box diagonal, along edges) of an artist seam", "seams"),
     MetricInfo("seam_recall", True, "", "seam providers: share of the artist's seam edges within the tolerance "

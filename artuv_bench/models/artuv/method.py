@@ -130,7 +130,8 @@ class ArtUV:
 
         if seams is None:
             raise MethodError("needs_seams", "artuv refines given charts; pass seams (or a seam provider on fam)")
-        init = MinStretch(iterations=self.iterations).unwrap(mesh, seams)
+        init_method = MinStretch(iterations=self.iterations)
+        init = init_method.unwrap(mesh, seams)
         charts = split_charts(mesh, np.asarray(seams, dtype=np.int64).reshape(-1, 2))
         corner = init.UV[init.FUV]                         # (m, 3, 2) Blender's corner UVs
         q_init, todo = [], []
@@ -157,9 +158,11 @@ class ArtUV:
         # the counts per branch are the run metrics: derived from the per-chart record
         self.stats = {f"artuv_{b}_charts": float(branch_of.count(b))
                       for b in ("refined", "fallback", "gated", "small", "skipped")}
+        self.stats.update(init_method.stats)   # the initialisation's chart check (blender_charts_*)
         # per chart (in the order of charts.split_charts of the given seams), saved with the UVs
         self.per_chart = {"branch": np.array(branch_of, dtype="U8"),
-                          "vertices": np.array([len(ch.V) for ch in charts], dtype=np.int64)}
+                          "vertices": np.array([len(ch.V) for ch in charts], dtype=np.int64),
+                          "init_failed": init_method.per_chart.get("failed", np.zeros(0, dtype="U12"))}
         # charts side by side (the common packer repacks them), then shared UV vertices per (vertex, UV)
         out = np.zeros_like(corner)
         x = 0.0
