@@ -43,9 +43,10 @@ PROVIDERS := xatlas blender-smart vsa seamgpt
 # Every built-in method on the three benchmarks over the data root, the seam providers on the two
 # with artist seams, then the published tables (and leaderboards/seams.md).
 # Failures of a method on a mesh are results (failure rows), not errors of this target.
-# meshlab-voronoi runs last, with a 300 s timeout on fam and 120 s on artuv and artuv-real: it ran
-# for minutes per mesh without finishing (20 of the first 23 artuv meshes timed out); a timeout is a
-# failure row, so the table says so, and every other row is computed before it.
+# meshlab-voronoi runs last, with a 300 s timeout on fam and 30 s on artuv and artuv-real: where it
+# finishes it takes 0.5-3.2 s, but on most base meshes it hangs (20 of the first 23 artuv meshes had
+# not finished after 120 s, the timeout those 23 ran with); a timeout is a failure row, so the table
+# says so, and every other row is computed before it.
 leaderboards: $(STAMP)
 	@test -n "$(ARTUV_BENCH_DATA)" || { echo "set ARTUV_BENCH_DATA (or run artuv-bench download all)"; exit 1; }
 	for m in $(filter-out meshlab-voronoi,$(METHODS)); do $(EVAL) --method $$m --benchmark fam || true; done
@@ -55,6 +56,6 @@ leaderboards: $(STAMP)
 	done
 	$(EVAL) --method artuv --benchmark fam || true      # the full pipeline: SeamGPT seams, Minimum Stretch, the network
 	for s in xatlas vsa; do $(EVAL) --method artuv --benchmark fam --seams $$s || true; done   # the network apart from the seams
-	for b in artuv artuv-real; do $(EVAL) --method meshlab-voronoi --benchmark $$b --timeout 120 || true; done
+	for b in artuv artuv-real; do $(EVAL) --method meshlab-voronoi --benchmark $$b --timeout 30 || true; done
 	$(EVAL) --method meshlab-voronoi --benchmark fam --timeout 300 || true   # last: minutes per mesh
 	$(BIN)/artuv-bench leaderboard --results results --out leaderboards

@@ -4,8 +4,8 @@ Alembic (``.abc``) and STL.
 :func:`load_blender` is what :func:`artuv_bench.loaders.load_object` calls for these formats.  It
 returns the same primitives as the trimesh formats: world-space triangles, one primitive per
 (mesh object or instance, material), UVs per vertex (``FUV is F``: a vertex with two UVs is split,
-as trimesh does for OBJ), validated and cleaned by the same code (``loaders._validate``,
-``loaders._clean``).  Positions are in Blender's world after its importer's axis conversion (Z up);
+as trimesh does for OBJ), validated and cleaned by the same code (``mesh_checks.validate_arrays``,
+``mesh_checks.clean_mesh``).  Positions are in Blender's world after its importer's axis conversion (Z up);
 nothing downstream depends on the up axis.
 
 How a file is read.  Blender's C++ readers do not all survive hostile input: a truncated Alembic
@@ -202,7 +202,7 @@ def load_blender(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     Raises :class:`MeshError` with a stable ``reason`` for anything unusable; never lets the
     importer crash the caller.
     """
-    from .loaders import _clean, _validate, checked_size
+    from .mesh_checks import checked_size, clean_mesh, validate_arrays
 
     t_wall = time.perf_counter()
     path = Path(path)
@@ -229,9 +229,9 @@ def load_blender(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     for k, name in enumerate(result["names"]):
         V, F = arrays[f"V{k}"], arrays[f"F{k}"]
         UV = arrays.get(f"UV{k}")
-        _validate(V, F, UV, name)
+        validate_arrays(V, F, UV, name)
         mesh = Mesh(V, F, UV, name=name)
-        prims.append(_clean(mesh, weld_tolerance) if clean else mesh)
+        prims.append(clean_mesh(mesh, weld_tolerance) if clean else mesh)
     if not prims or sum(len(p.F) for p in prims) == 0:
         raise MeshError("empty", result.get("detail") or "no mesh triangles")
     wall = time.perf_counter() - t_wall

@@ -16,7 +16,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .islands import topology
-from .loaders import weld
+from .geometry import weld
 from .mesh import Mesh
 
 

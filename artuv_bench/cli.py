@@ -102,7 +102,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_methods(args) -> int:
-    from .methods import method_infos
+    from .catalog import method_infos
     print(f"{'name':<20} {'version':<24} {'seams':<6} {'license':<18} reference")
     for m in method_infos():
         print(f"{m.name:<20} {m.version:<24} {'needs' if m.needs_seams else 'full':<6} {m.license:<18} {m.reference}")

@@ -35,7 +35,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 
-from .loaders import weld
+from .geometry import weld
 
 
 def _edges(F: np.ndarray, n: int):

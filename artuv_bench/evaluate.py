@@ -32,6 +32,7 @@ import pyarrow as pa
 from . import __version__
 from .benchmarks import Benchmark, BenchmarkMesh, load_mesh
 from .config import fingerprint
+from .methods import SEAMS_PREFIX
 from .metrics import ALL_METRICS, METRICS, RUN_METRICS  # noqa: F401  (ALL_METRICS: also imported from here)
 from .packing import PackSettings, pack
 from .store import write_json, write_table
@@ -114,7 +115,7 @@ def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
     mesh at ``path``: :func:`artuv_bench.metrics.seam_quality.seam_quality` at the default tolerance and
     at 0, the chart counts, and whether every chart of each cut is a disk."""
     from .cutgraph import chart_topology
-    from .loaders import weld
+    from .geometry import weld
     from .charts import cut, uv_seams
     from .metrics.seam_quality import seam_quality
 
@@ -188,7 +189,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
                  "detail": res.get("detail", ""), "seam_provider": cfg.seams}]
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
-    if cfg.method.startswith("seams:"):  # a seam provider: its cut against the artist's, no layout
+    if cfg.method.startswith(SEAMS_PREFIX):  # a seam provider: its cut against the artist's, no layout
         try:
             values = measurer.submit(measure_seams, str(path), arrays["seams"]).result()
         except Exception as exc:
@@ -295,7 +296,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
     """Evaluate ``cfg.method`` on every mesh of ``cfg.benchmark``; returns the run record."""
     from tqdm import tqdm
 
-    from .methods import MethodError, read_info, unreadable_info
+    from .catalog import read_info, unreadable_info
+    from .errors import MethodError
     from .sandbox import describe as containment
 
     from .execution import check_engine

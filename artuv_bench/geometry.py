@@ -10,6 +10,19 @@ import numpy as np
 AREA_EPS = 1e-12
 
 
+def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Weld equal positions.  Returns ``(index (n,) int64, unique (k, 3))``.
+
+    ``tol == 0`` welds exactly equal coordinates (``-0.0 == 0.0``); otherwise
+    coordinates are snapped to a grid of size ``tol`` first.
+    """
+    key = V + 0.0  # turns -0.0 into 0.0 so the byte-wise unique agrees with ==
+    if tol > 0:
+        key = np.round(V / tol)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return inverse.reshape(-1).astype(np.int64), V[first]
+
+
 def triangle_areas_3d(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``V : (n, 3)``, ``F : (m, 3)`` -> ``(m,)`` unsigned areas."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]

@@ -14,7 +14,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .geometry import signed_areas_2d, triangle_areas_3d
-from .loaders import weld
+from .geometry import weld
 from .mesh import Mesh
 
 

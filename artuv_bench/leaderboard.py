@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .methods import SEAMS_PREFIX
 from .results import MISSING, fmt, load_results, load_runs  # noqa: F401  (re-exported: the leaderboard's API)
 from .stats import RESAMPLES, bootstrap_ci, overlapping_neighbours, paired_test
 
@@ -542,7 +543,7 @@ def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12
     providers' entries; returns the Markdown paths."""
     df = load_results(results)
     runs = load_runs(results)
-    is_seams = df["method"].astype(str).str.startswith("seams:") if len(df) else pd.Series([], dtype=bool)
+    is_seams = df["method"].astype(str).str.startswith(SEAMS_PREFIX) if len(df) else pd.Series([], dtype=bool)
     seams_df, df = df[is_seams], df[~is_seams]
     out.mkdir(parents=True, exist_ok=True)
     written = {}

@@ -20,69 +20,17 @@ from urllib.parse import unquote
 import numpy as np
 
 from .blender_import import BLENDER_FORMATS, is_blender_format, load_blender
+from .geometry import weld  # noqa: F401  (geometry; kept importable from here)
 from .mesh import Mesh, MeshError
+from .mesh_checks import checked_size, clean_mesh, validate_arrays
 
 FORMATS = {".glb": "glb", ".gltf": "gltf", ".obj": "obj", ".ply": "ply", ".off": "off", ".dae": "dae"}
 
 FORMATS.update(BLENDER_FORMATS)  # .fbx .blend .usd .usda .usdc .usdz .abc .stl: Blender's importers
 
 
-def checked_size(path: Path, max_file_bytes: int) -> int:
-    """The file's size, or :class:`MeshError` ``missing_file``, ``empty_file``, ``file_too_large``."""
-    if not path.is_file():
-        raise MeshError("missing_file", str(path))
-    size = os.path.getsize(path)
-    if size == 0:
-        raise MeshError("empty_file", "0 bytes")
-    if size > max_file_bytes:
-        raise MeshError("file_too_large", f"{size} bytes > {max_file_bytes}")
-    return size
-
-
 def format_of(path: str | Path) -> str:
     return FORMATS.get(Path(path).suffix.lower(), "")
-
-
-def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Weld equal positions.  Returns ``(index (n,) int64, unique (k, 3))``.
-
-    ``tol == 0`` welds exactly equal coordinates (``-0.0 == 0.0``); otherwise
-    coordinates are snapped to a grid of size ``tol`` first.
-    """
-    key = V + 0.0  # turns -0.0 into 0.0 so the byte-wise unique agrees with ==
-    if tol > 0:
-        key = np.round(V / tol)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return inverse.reshape(-1).astype(np.int64), V[first]
-
-
-def _clean(mesh: Mesh, weld_tol: float) -> Mesh:
-    """Drop duplicate and degenerate faces, judged on the position-welded mesh."""
-    import trimesh
-
-    index, welded = weld(mesh.V, weld_tol)
-    Fw = index[mesh.F]
-    tm = trimesh.Trimesh(welded, Fw, process=False, validate=False)
-    nondegenerate = tm.nondegenerate_faces(height=1e-12)
-    unique = np.zeros(len(Fw), dtype=bool)
-    unique[tm.unique_faces()] = True
-    keep = nondegenerate & unique
-    mesh.info["removed_degenerate_faces"] = int((~nondegenerate).sum())
-    mesh.info["removed_duplicate_faces"] = int((nondegenerate & ~unique).sum())
-    if not keep.all():
-        mesh.F = mesh.F[keep]
-        if mesh.FUV is not None:
-            mesh.FUV = mesh.FUV[keep]
-    return mesh
-
-
-def _validate(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, name: str) -> None:
-    if len(F) and (F.min() < 0 or F.max() >= len(V)):
-        raise MeshError("index_out_of_range", f"{name}: face index outside 0..{len(V) - 1}")
-    if not np.isfinite(V).all():
-        raise MeshError("non_finite_vertices", f"{name}: {int((~np.isfinite(V)).any(axis=1).sum())} vertices are NaN or Inf")
-    if UV is not None and not np.isfinite(UV).all():
-        raise MeshError("non_finite_uv", f"{name}: UVs contain NaN or Inf")
 
 
 # --- checks before parsing ------------------------------------------------------------------------
@@ -1039,14 +987,14 @@ def _flatten(scene, max_faces: int, weld_tolerance: float, clean: bool) -> list[
         F = np.asarray(geom.faces, dtype=np.int64)
         uv = getattr(geom.visual, "uv", None)
         UV = np.asarray(uv, dtype=np.float64) if uv is not None and len(uv) == len(V) else None
-        _validate(V, F, UV, name)
+        validate_arrays(V, F, UV, name)
         V = V @ T[:3, :3].T + T[:3, 3]
         if np.linalg.det(T[:3, :3]) < 0:  # mirrored node: keep faces front-facing
             F = F[:, ::-1].copy()
         if not np.isfinite(V).all():
             raise MeshError("non_finite_vertices", f"{name}: transform produced NaN or Inf")
         mesh = Mesh(V, F, UV, name=name)
-        prims.append(_clean(mesh, weld_tolerance) if clean else mesh)
+        prims.append(clean_mesh(mesh, weld_tolerance) if clean else mesh)
     if not prims or sum(len(p.F) for p in prims) == 0:
         raise MeshError("empty", "no triangles")
     return prims

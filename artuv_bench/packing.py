@@ -57,7 +57,7 @@ def pack_xatlas(mesh: Mesh, s: PackSettings) -> Mesh:
 
 
 def pack_blender(mesh: Mesh, s: PackSettings) -> Mesh:
-    from .loaders import weld
+    from .geometry import weld
     from .unwrap.blender import uv_operator
 
     index, welded = weld(mesh.V)

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .loaders import weld
+from .geometry import weld
 
 
 def _dual(Fw: np.ndarray) -> tuple[list[list[int]], np.ndarray, np.ndarray]:

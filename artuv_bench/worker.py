@@ -84,11 +84,11 @@ def _contain(task: dict) -> dict:
 
 def run_task(task: dict) -> dict:
     from .benchmarks import load_mesh
-    from .methods import BUILTIN, MethodError, get_method
+    from .methods import BUILTIN, SEAMS_PREFIX, MethodError, get_method
 
     mesh = load_mesh(Path(task["mesh_path"]))
     options = dict(task.get("options") or {})
-    if task["method"].startswith("seams:"):  # a seam provider's cut, measured by the parent
+    if task["method"].startswith(SEAMS_PREFIX):  # a seam provider's cut, measured by the parent
         return _seams_task(task, mesh, task["method"].partition(":")[2], options)
     # whether the method needs seams, known before its code runs: the parent read its info
     needs = task.get("needs_seams")

@@ -116,7 +116,7 @@ def test_entry_point_plugins_are_found(folder, tmp_path, monkeypatch):
     (dist / "entry_points.txt").write_text("[artuv_bench.methods]\nfake-planar = tests.plugins:Planar\n")
     monkeypatch.syspath_prepend(str(site))
     monkeypatch.setenv("PYTHONPATH", str(site))
-    from artuv_bench.methods import method_infos
+    from artuv_bench.catalog import method_infos
     assert "planar" in {m.name for m in method_infos()}
     rec, df = run(folder, tmp_path / "ep", "fake-planar")
     assert rec["counts"]["ok"] == 2

@@ -20,7 +20,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from artuv_bench.islands import face_island_labels, split_islands
-from artuv_bench.loaders import load_object, weld
+from artuv_bench.geometry import weld
+from artuv_bench.loaders import load_object
 from artuv_bench.mesh import Mesh, MeshError
 from tests import hostile
 

@@ -1,7 +1,7 @@
 import numpy as np
 
 from artuv_bench.islands import face_island_labels, split_islands, topology
-from artuv_bench.loaders import weld
+from artuv_bench.geometry import weld
 from artuv_bench.mesh import Mesh
 from artuv_bench.shapes import bent_strip, cube_six_islands, cylinder_three_islands, grid, mirrored_pair
 

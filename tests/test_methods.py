@@ -4,7 +4,8 @@ import pytest
 
 from artuv_bench.geometry import signed_areas_2d
 from artuv_bench.metrics import compute_metrics
-from artuv_bench.methods import BUILTIN, MethodError, get_method, method_infos
+from artuv_bench.catalog import method_infos
+from artuv_bench.methods import BUILTIN, MethodError, get_method
 from artuv_bench.charts import uv_seams
 from artuv_bench.methods.external import read_obj_uv, write_obj
 from artuv_bench.mesh import Mesh

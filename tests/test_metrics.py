@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from artuv_bench.islands import face_island_labels
-from artuv_bench.loaders import weld
+from artuv_bench.geometry import weld
 from artuv_bench.mesh import Mesh
 from artuv_bench.metrics import METRICS, MetricInfo, compute_metrics
 from artuv_bench.metrics import distortion as D

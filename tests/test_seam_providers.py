@@ -1,5 +1,4 @@
 """Cut repair (every chart a disk), the seam-provider protocol, the VSA baseline and seam quality."""
-import importlib.util
 
 import numpy as np
 import pytest
@@ -9,7 +8,7 @@ from hypothesis import strategies as st
 
 from artuv_bench.cutgraph import chart_topology, repair_cuts
 from artuv_bench.islands import edge_counts
-from artuv_bench.loaders import weld
+from artuv_bench.geometry import weld
 from artuv_bench.methods import MethodError
 from artuv_bench.charts import cut, edge_keys, split_charts, uv_seams
 from artuv_bench.mesh import Mesh
@@ -179,11 +178,15 @@ def test_registry_and_protocol():
         get_provider("artuv_bench.models.seamgpt.no_such_module:Provider")
 
 
-@pytest.mark.skipif(importlib.util.find_spec("artuv_bench.models.seamgpt.provider") is not None,
-                    reason="the SeamGPT provider module exists; its own tests cover it")
-def test_seamgpt_without_its_module_is_a_method_error():
+def test_seamgpt_without_its_module_is_a_method_error(monkeypatch):
+    """An install without the model code (its module gone) gives a failure reason, not a crash."""
+    import dataclasses
+
+    from artuv_bench import seams
     from artuv_bench.seams import provide
 
+    gone = dataclasses.replace(seams.PROVIDERS["seamgpt"], loader="artuv_bench.models.seamgpt.gone:SeamGPTProvider")
+    monkeypatch.setitem(seams.PROVIDERS, "seamgpt", gone)
     with pytest.raises(MethodError, match="provider_unavailable"):
         provide("seamgpt", cylinder_three_islands(8))
 

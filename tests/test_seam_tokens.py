@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from artuv_bench.loaders import weld
+from artuv_bench.geometry import weld
 from artuv_bench.charts import edge_keys, split_charts, uv_seams
 from artuv_bench.mesh import Mesh
 from artuv_bench.models.seamgpt import tokens as T

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..charts import cut
-from ..loaders import weld
+from ..geometry import weld
 from ..mesh import Mesh
 from ..unwrap import UnwrapError
 from ..unwrap.blender import uv_operator

@@ -26,7 +26,7 @@ from . import BUILTIN, MethodError
 def write_obj(path: Path, mesh: Mesh, seams: np.ndarray | None = None) -> None:
     V, F = mesh.V, mesh.F
     if seams is not None:
-        from ..loaders import weld
+        from ..geometry import weld
         from ..charts import cut
         index, welded = weld(mesh.V)
         F, vert_of, labels = cut(index[mesh.F], len(welded), np.asarray(seams).reshape(-1, 2))

@@ -37,7 +37,7 @@ class VoronoiAtlas:
             face, order = _match_faces(mesh.V[mesh.F], Vn[Fn])
             corner = np.take_along_axis(corner[face], order[:, :, None], axis=1)
         from .blender_methods import compact
-        from ..loaders import weld
+        from ..geometry import weld
         return compact(mesh, weld(mesh.V)[0][mesh.F], corner)
 
 

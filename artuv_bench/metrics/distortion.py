@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import PARTUV_AREA_CLIP, SIGMA_EPS
+from .definitions import PARTUV_AREA_CLIP, SIGMA_EPS
 
 
 def _wmean(x: np.ndarray, w: np.ndarray, mask: np.ndarray) -> float:

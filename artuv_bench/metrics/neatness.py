@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import AXIS_TOL_DEG
+from .definitions import AXIS_TOL_DEG
 from .seams import corner_uv_ids, halfedge_keys, uv_boundary
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import signed_areas_2d
-from . import OVERLAP_REL_TOL
+from .definitions import OVERLAP_REL_TOL
 
 Pairs = tuple[np.ndarray, np.ndarray, np.ndarray]
 

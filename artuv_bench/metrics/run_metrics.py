@@ -4,7 +4,7 @@ providers' scores.  One registry of every metric name is :data:`artuv_bench.metr
 """
 from __future__ import annotations
 
-from . import MetricInfo
+from .definitions import MetricInfo
 
 #: metrics measured by the evaluation itself (beside :data:`METRICS`)
 RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [

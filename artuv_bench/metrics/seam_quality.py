@@ -73,7 +73,7 @@ def seam_quality(V: np.ndarray, F: np.ndarray, pred_seams: np.ndarray, ref_seams
     """
     from scipy.sparse import coo_matrix
 
-    from ..loaders import weld
+    from ..geometry import weld
 
     index, W = weld(np.asarray(V, dtype=np.float64).reshape(-1, 3))
     Fw = index[np.asarray(F, dtype=np.int64).reshape(-1, 3)]

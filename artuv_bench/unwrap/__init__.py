@@ -23,13 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import UnwrapError
 from ..geometry import signed_areas_2d, triangle_areas_3d
 
-
-class UnwrapError(RuntimeError):
-    def __init__(self, reason: str, detail: str = "") -> None:
-        super().__init__(f"{reason}: {detail}" if detail else reason)
-        self.reason, self.detail = reason, detail
 
 
 @dataclass

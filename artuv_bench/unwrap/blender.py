@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from . import UnwrapError
+from ..errors import UnwrapError
 
 _READY = False
 

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from . import UnwrapError
+from ..errors import UnwrapError
 
 
 def lscm(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:

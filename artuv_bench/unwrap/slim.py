@@ -12,7 +12,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from . import UnwrapError
+from ..errors import UnwrapError
 
 
 def _precompute(V: np.ndarray, F: np.ndarray):

@@ -124,7 +124,7 @@ class ArtUV:
         return net
 
     def unwrap(self, mesh, seams=None):
-        from ...loaders import weld
+        from ...geometry import weld
         from ...methods.blender_methods import MinStretch, compact
         from ...charts import split_charts
 

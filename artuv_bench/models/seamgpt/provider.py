@@ -92,7 +92,7 @@ class SeamGPTProvider:
 
     def condition(self, mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(points (N, 7) float32, welded normalised V, welded F)`` of ``mesh``, as in training."""
-        from ...loaders import weld
+        from ...geometry import weld
         from .model import sample_condition
         from .tokens import normalize
 

@@ -75,7 +75,7 @@ def _cell_id(q: np.ndarray) -> np.ndarray:
 
 def segments(V: np.ndarray, seams: np.ndarray) -> np.ndarray:
     """``(k, 2, 3) int64``: the canonical segments of ``seams`` as bins, written in :data:`COORD_ORDER`."""
-    from ...loaders import weld
+    from ...geometry import weld
 
     _, W = weld(np.asarray(V, dtype=np.float64).reshape(-1, 3))
     seams = np.asarray(seams, dtype=np.int64).reshape(-1, 2)
@@ -144,7 +144,7 @@ def detokenize(tokens, V: np.ndarray, F: np.ndarray, *, repair: bool = True) -> 
     3. With ``repair`` the cut graph is repaired so every chart is a disk
        (:func:`artuv_bench.cutgraph.repair_cuts`); without it the result is what the tokens say.
     """
-    from ...loaders import weld
+    from ...geometry import weld
 
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)

@@ -195,7 +195,7 @@ def load_objects(curated: str | Path, exclude_sha256: set[str] | None = None) ->
     import pyarrow.dataset as ds
 
     from ... import benchmarks
-    from ...loaders import weld
+    from ...geometry import weld
     from ...charts import uv_seams
     from .tokens import normalize, tokenize
 
@@ -272,7 +272,7 @@ def rotation_matrix(kind: str, rng: np.random.Generator) -> np.ndarray:
 
 def augment(obj: SeamObject, rng: np.random.Generator, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(W, F, seams)`` of the augmented object, welded again (ids remapped), normalised."""
-    from ...loaders import weld
+    from ...geometry import weld
     from .tokens import normalize
 
     R = rotation_matrix(cfg.rotation, rng)

@@ -1,0 +1,98 @@
+"""The import graph of the package flows one way: no cycles, counting the imports inside functions
+(105 of 213 internal imports were there when three cycles ran through them), and the numeric core
+never imports the orchestration."""
+import ast
+import itertools
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parent.parent / "artuv_bench"
+
+#: the core: geometry, meshes, metrics, charts; none of them may import what runs or reports
+CORE = ("artuv_bench.geometry", "artuv_bench.mesh", "artuv_bench.mesh_checks", "artuv_bench.errors",
+        "artuv_bench.charts", "artuv_bench.islands", "artuv_bench.overlap", "artuv_bench.render",
+        "artuv_bench.metrics")
+ORCHESTRATION = ("artuv_bench.cli", "artuv_bench.evaluate", "artuv_bench.worker", "artuv_bench.leaderboard",
+                 "artuv_bench.report", "artuv_bench.catalog", "artuv_bench.curate.runner", "artuv_bench.gallery")
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for p in PKG.rglob("*.py"):
+        parts = list(p.relative_to(PKG.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = p
+    return out
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the package modules it imports anywhere in its file (top level or in a function)."""
+    mods = modules()
+    graph = {m: set() for m in mods}
+    for mod, path in mods.items():
+        package = mod.split(".") if path.name == "__init__.py" else mod.split(".")[:-1]
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = []
+            if isinstance(node, ast.ImportFrom):
+                base = package[:len(package) - node.level + 1] if node.level else []
+                name = ".".join(base + ([node.module] if node.module else []))
+                subs = [f"{name}.{a.name}" for a in node.names if f"{name}.{a.name}" in mods]
+                targets = subs or [name]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            for t in targets:
+                while t and t not in mods:            # a name inside a module: the module
+                    t = t.rpartition(".")[0]
+                if t and t != mod:
+                    graph[mod].add(t)
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+    counter = itertools.count()
+
+    def visit(v):
+        index[v] = low[v] = next(counter)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_checker_finds_a_cycle_through_a_function_level_import():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycles_in_the_package():
+    graph = import_graph()
+    assert len(graph) > 50 and "artuv_bench.worker" in graph["artuv_bench.catalog"]
+    assert cycles(graph) == []
+
+
+def test_the_numeric_core_does_not_import_the_orchestration():
+    graph = import_graph()
+    bad = {m: sorted(t for t in ts if t.startswith(ORCHESTRATION))
+           for m, ts in graph.items() if m.startswith(CORE)}
+    assert {m: t for m, t in bad.items() if t} == {}
