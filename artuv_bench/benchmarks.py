@@ -192,10 +192,25 @@ def custom(folder: str | Path, protocol: str = "full", name: str = "custom") -> 
 BENCHMARKS = {"fam": fam, "artuv": artuv, "artuv-real": artuv_real}
 
 
+#: third-party benchmarks: entry points whose value is a factory returning a :class:`Benchmark`
+ENTRY_POINT_GROUP = "artuv_bench.benchmarks"
+
+
+def plugin_benchmarks() -> dict:
+    from importlib.metadata import entry_points
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name not in BENCHMARKS}
+
+
 def get_benchmark(name: str, **kw) -> Benchmark:
     if name in BENCHMARKS:
         return BENCHMARKS[name](**kw)
-    raise ValueError(f"unknown benchmark {name!r}; choose from {sorted(BENCHMARKS)} or 'custom'")
+    plugins = plugin_benchmarks()
+    if name in plugins:
+        bench = plugins[name].load()(**kw)
+        if not isinstance(bench, Benchmark) or bench.name != name:
+            raise ValueError(f"benchmark plugin {name!r} must return a Benchmark named {name!r}")
+        return bench
+    raise ValueError(f"unknown benchmark {name!r}; choose from {sorted(BENCHMARKS) + sorted(plugins)} or 'custom'")
 
 
 def load_mesh(path: Path) -> Mesh:

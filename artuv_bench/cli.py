@@ -93,7 +93,8 @@ def cmd_evaluate(args) -> int:
                      pack=PackSettings(packer=args.packer) if args.packer else None, options=options,
                      force=args.force,
                      retry_failed=None if args.retry_failed is None else tuple(args.retry_failed),
-                     backend=args.backend, scheduler=args.scheduler, address=args.address)
+                     backend=args.backend, scheduler=args.scheduler, address=args.address,
+                     metrics=tuple(args.metric or ()))
     rec = evaluate(cfg, progress=not args.quiet)
     c = rec["counts"]
     print(f"{args.method} on {bench.name} v{bench.version}: {c['ok']} ok, {c['failed']} failed, "
@@ -110,9 +111,13 @@ def cmd_methods(args) -> int:
 
 
 def cmd_benchmarks(args) -> int:
-    from .benchmarks import BENCHMARKS
-    for name, make in BENCHMARKS.items():
-        b = make()
+    from .benchmarks import BENCHMARKS, get_benchmark, plugin_benchmarks
+    for name in list(BENCHMARKS) + sorted(plugin_benchmarks()):
+        try:
+            b = get_benchmark(name)
+        except Exception as exc:  # a broken plugin is listed with its failure, not a crash
+            print(f"{name:<10} (plugin failed to load: {type(exc).__name__}: {str(exc)[:200]})")
+            continue
         print(f"{b.name:<10} v{b.version:<8} {b.protocol:<12} {len(b.meshes):>4} meshes  main: {b.main_metric:<12} "
               f"packer: {b.packer:<16} {b.description}")
     print("custom     (any folder: --benchmark custom --folder DIR [--protocol full|given_seams])")
@@ -216,12 +221,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", help="run an unwrapper on a benchmark and write results")
     e.add_argument("--method", required=True, help="built-in name, plugin name, 'module:factory', or 'cmd'")
-    e.add_argument("--benchmark", required=True, choices=["fam", "artuv", "artuv-real", "custom"])
+    e.add_argument("--benchmark", required=True,
+                   help="fam, artuv, artuv-real, custom (with --folder), or a plugin's (artuv-bench benchmarks)")
     e.add_argument("--out", default="results", help="results folder (default: results/)")
     e.add_argument("--data", help="data root (default: $ARTUV_BENCH_DATA)")
     e.add_argument("--jobs", type=int, default=1, help="meshes evaluated at once")
     e.add_argument("--timeout", type=float, default=600.0, help="seconds per mesh before the worker is killed")
     e.add_argument("--memory-mb", type=int, default=16000, help="address-space limit of a worker (0: none)")
+    e.add_argument("--metric", action="append", metavar="MODULE:OBJECT",
+                   help="an extra metric (repeatable; docs/extending.md); entry points of artuv_bench.metrics are "
+                        "always measured")
     e.add_argument("--seams", help="seam provider for seam-needing methods on fam (default: xatlas)")
     e.add_argument("--packer", choices=["xatlas", "blender-concave"], help="common packer (default: per benchmark)")
     e.add_argument("--cmd", help="external command for --method cmd, e.g. \"tool {input} {output}\"")

@@ -16,6 +16,7 @@ hang, or garbage output becomes a failure row with its reason.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import subprocess
@@ -71,12 +72,22 @@ class EvalConfig:
     #: where a ``module:factory`` plugin is imported from, besides the installed packages: the folder
     #: the evaluation was started in (the worker runs in a temp folder); not part of the results' key
     import_path: str = field(default_factory=os.getcwd)
+    #: extra metrics (``module:object``; :mod:`.metric_plugins`), besides the entry-point ones
+    metrics: tuple[str, ...] = ()
 
-    def key(self, method_version: str) -> dict:
+    def extra_metrics(self) -> list:
+        from .metric_plugins import resolve
+        return resolve(self.metrics, self.import_path)
+
+    def key(self, method_version: str, extra: list | None = None) -> dict:
         pk = self.pack or PackSettings(packer=self.benchmark.packer)
-        return {"method": self.method, "method_version": method_version, "options": self.options or {},
-                "benchmark": self.benchmark.name, "benchmark_version": self.benchmark.version,
-                "protocol": self.benchmark.protocol, "seams": self.seams, "pack": pk.as_dict()}
+        out = {"method": self.method, "method_version": method_version, "options": self.options or {},
+               "benchmark": self.benchmark.name, "benchmark_version": self.benchmark.version,
+               "protocol": self.benchmark.protocol, "seams": self.seams, "pack": pk.as_dict()}
+        if extra:  # only then: the keys of results without extra metrics stay what they were
+            from .metric_plugins import key
+            out["metrics"] = key(extra)
+        return out
 
 
 def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, float, float, float]:
@@ -147,7 +158,8 @@ def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, flo
     return values
 
 
-def pack_and_measure(path: str, UV, FUV, seams, pk: PackSettings, compare: bool):
+def pack_and_measure(path: str, UV, FUV, seams, pk: PackSettings, compare: bool, extra: list | None = None,
+                     import_path: str | None = None):
     """Pack and measure one result; runs in a trusted process of the evaluation's own pool (Blender's
     packer is not thread-safe, and it keeps ``bpy`` out of the orchestrating process).
 
@@ -162,13 +174,16 @@ def pack_and_measure(path: str, UV, FUV, seams, pk: PackSettings, compare: bool)
     t0 = time.perf_counter()
     compare = compare and mesh.has_uv
     values = measure(raw, packed, seams if compare else None, artist=mesh if compare else None)
+    if extra:
+        from .metric_plugins import compute
+        values.update(compute(extra, raw, packed, import_path))
     values["metrics_seconds"] = time.perf_counter() - t0
     values["pack_seconds"] = pack_s
     return values, packed.UV, packed.FUV
 
 
 def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, folder: Path,
-                  measurer) -> tuple[str, list[dict]]:
+                  measurer, extra: list | None = None) -> tuple[str, list[dict]]:
     """Unwrap one mesh in a worker, then pack and measure it in ``measurer`` (a process pool);
     returns (status, rows) and writes them."""
     pk = cfg.pack or PackSettings(packer=cfg.benchmark.packer)
@@ -205,7 +220,8 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
         return "ok", rows
     try:
         out = measurer.submit(pack_and_measure, str(path), arrays["UV"], arrays["FUV"], arrays["seams"], pk,
-                              method_info.needs_seams and cfg.benchmark.protocol == "given_seams").result()
+                              method_info.needs_seams and cfg.benchmark.protocol == "given_seams", extra,
+                              cfg.import_path).result()
     except Exception as exc:  # a layout the packer cannot take is the method's failure to report
         rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": "pack_failed",
                  "detail": f"{type(exc).__name__}: {exc}"[:300], "seam_provider": res["seam_provider"]}]
@@ -241,13 +257,14 @@ class _InlineMeasurer:
         return fut
 
 
-def _mesh_task(cfg: EvalConfig, method_info, key: str, folder: str, bm: BenchmarkMesh) -> tuple[str, list[dict]]:
+def _mesh_task(cfg: EvalConfig, method_info, key: str, folder: str, extra: list, bm: BenchmarkMesh
+               ) -> tuple[str, list[dict]]:
     """One mesh as an engine task: the unwrap still runs in its own contained worker subprocess."""
-    return evaluate_mesh(cfg, bm, method_info, key, Path(folder), _InlineMeasurer())
+    return evaluate_mesh(cfg, bm, method_info, key, Path(folder), _InlineMeasurer(), extra)
 
 
 def _dispatch(cfg: EvalConfig, todo: list[BenchmarkMesh], info, key: str, folder: Path, jobs: int,
-              on_done) -> list[tuple[str, list[dict]]]:
+              on_done, extra: list | None = None) -> list[tuple[str, list[dict]]]:
     """Evaluate ``todo`` on an engine (loky, Dask, Ray), one task per mesh, results in ``todo`` order.
 
     Paths are made absolute first: the workers' working folders are not this one's.  The
@@ -262,7 +279,7 @@ def _dispatch(cfg: EvalConfig, todo: list[BenchmarkMesh], info, key: str, folder
     remote = dataclasses.replace(cfg, out=Path(cfg.out).resolve(),
                                  data_root=Path(cfg.data_root).resolve() if cfg.data_root else None)
     folder = folder.resolve()
-    task = functools.partial(_mesh_task, remote, info, key, str(folder))
+    task = functools.partial(_mesh_task, remote, info, key, str(folder), list(extra or []))
     results = map_shards(task, todo, backend=cfg.backend, jobs=jobs, scheduler=cfg.scheduler,
                          address=cfg.address, on_done=on_done)
     unseen = [m.name for m in todo if not (folder / f"{m.name}.parquet").is_file()]
@@ -314,7 +331,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
         info = unreadable_info(cfg.method, exc)
     if cfg.method == "cmd" and not (cfg.options or {}).get("cmd"):
         raise ValueError("--method cmd needs --cmd \"tool {input} {output}\"")
-    key = fingerprint(cfg.key(info.version))
+    extra = cfg.extra_metrics()
+    key = fingerprint(cfg.key(info.version, extra))
     folder = Path(cfg.out) / cfg.benchmark.name / cfg.method / key
     def pending(m: BenchmarkMesh) -> bool:
         path = folder / f"{m.name}.parquet"
@@ -336,19 +354,21 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
 
     n = max(1, cfg.jobs)
     if todo and (cfg.backend != "loky" or n > 1):  # one engine task per mesh (see _mesh_task): loky, Dask, Ray
-        for status, _rows in _dispatch(cfg, todo, info, key, folder, n, on_done=lambda: bar.update(1)):
+        for status, _rows in _dispatch(cfg, todo, info, key, folder, n, on_done=lambda: bar.update(1), extra=extra):
             counts[status] += 1
     elif todo:  # one job: the meshes in turn, packing and metrics in one spawned process (bpy stays out of here)
         with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as measurer:
             for m in todo:
-                status, _rows = evaluate_mesh(cfg, m, info, key, folder, measurer)
+                status, _rows = evaluate_mesh(cfg, m, info, key, folder, measurer, extra)
                 counts[status] += 1
                 bar.update(1)
     bar.close()
     pk = cfg.pack or PackSettings(packer=cfg.benchmark.packer)
     record = {
         "started": started, "seconds": time.perf_counter() - t0, "method": info.as_dict(),
-        "benchmark": cfg.benchmark.summary(), "config": cfg.key(info.version), "config_fingerprint": key,
+        "benchmark": cfg.benchmark.summary(), "config": cfg.key(info.version, extra), "config_fingerprint": key,
+        "extra_metrics": {m.name: {**dataclasses.asdict(m.info), "version": m.version, "layout": m.layout,
+                                   "spec": m.spec} for m in extra},
         "results": str(folder), "counts": counts, "packer": pk.as_dict(), "timeout_s": cfg.timeout,
         "memory_mb": cfg.memory_mb, "jobs": cfg.jobs, "backend": cfg.backend, "containment": containment(),
         "versions": _versions(), "git_commit": git_commit(),

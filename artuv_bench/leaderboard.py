@@ -103,9 +103,26 @@ def reported() -> dict:
     return json.loads(resources.files("artuv_bench.data").joinpath("reported.json").read_text(encoding="utf-8"))
 
 
+#: extra metrics (``--metric``, entry points) found in the run records of the results being built
+EXTRA_METRICS: dict = {}
+
+
 def metric_info(name: str):
     from .metrics import ALL_METRICS
-    return ALL_METRICS.get(name)
+    return ALL_METRICS.get(name) or EXTRA_METRICS.get(name)
+
+
+def extra_metrics_of(runs: dict, benchmark: str | None = None) -> dict:
+    """Name -> :class:`MetricInfo` of the extra metrics the run records declare (per benchmark)."""
+    from .metrics import MetricInfo
+
+    out = {}
+    for k, r in runs.items():
+        if benchmark is None or k[0] == benchmark:
+            for name, d in (r.get("extra_metrics") or {}).items():
+                out[name] = MetricInfo(name, bool(d["higher_is_better"]), d.get("unit", ""),
+                                       d.get("description", ""), d.get("family", "extra"))
+    return out
 
 
 
@@ -551,9 +568,12 @@ def build(results: Path, out: Path, report: bool = True, report_meshes: int = 12
         (out / "seams.md").write_text(seams_markdown(seams_df, runs), encoding="utf-8")
         written["seams"] = out / "seams.md"
     rep_all = reported()["benchmarks"]
+    EXTRA_METRICS.clear()
+    EXTRA_METRICS.update(extra_metrics_of(runs))
     for bench in sorted(df["benchmark"].unique()):
         main = main_metric(bench, runs)
-        metrics = list(dict.fromkeys([main] + COLUMNS.get(bench, DEFAULT_COLUMNS)))
+        # the benchmark's columns, then any extra metric its runs measured
+        metrics = list(dict.fromkeys([main] + COLUMNS.get(bench, DEFAULT_COLUMNS) + sorted(extra_metrics_of(runs, bench))))
         prov_protocol = {r["benchmark"].get("protocol") for k, r in runs.items() if k[0] == bench}
         agg = aggregate(df, bench, metrics, main, given_seams="given_seams" in prov_protocol or None)
         table = per_mesh(df, bench, main)
