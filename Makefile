@@ -9,11 +9,12 @@ export ARTUV_BENCH_DATA := $(if $(wildcard $(DATA)),$(DATA),)
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml requirements.lock
+$(STAMP): pyproject.toml requirements.lock requirements-nodeps.lock
 	@command -v $(PY) >/dev/null || { echo "need $(PY)"; exit 1; }
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -r requirements.lock
+	$(BIN)/pip install --quiet --no-deps -r requirements-nodeps.lock
 	$(BIN)/pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
@@ -35,7 +36,7 @@ bench: $(STAMP)
 clean:
 	rm -rf runs .pytest_cache
 
-METHODS := xatlas blender-smart blender-angle blender-conformal blender-minstretch igl-lscm igl-slim meshlab-voronoi
+METHODS := xatlas uvatlas partuv blender-smart blender-angle blender-conformal blender-minstretch igl-lscm igl-slim meshlab-voronoi
 EVAL := $(BIN)/artuv-bench evaluate --out results --jobs 2 --quiet
 
 PROVIDERS := xatlas blender-smart vsa seamgpt

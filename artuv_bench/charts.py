@@ -97,6 +97,27 @@ def cut(Fw: np.ndarray, n_vertices: int, seams: np.ndarray) -> tuple[np.ndarray,
     return new_id.reshape(m, 3).astype(np.int64), vert_of.astype(np.int64), labels.astype(np.int64)
 
 
+def manifold_cut(Fw: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(Fs, vert_of)``: faces on new vertices (``vert_of``: the welded vertex of each) with every
+    edge of three or more faces cut and every repeated vertex of a face given its own copy; faces keep
+    their order.  What solvers that crash on non-manifold input (UVAtlas, PartUV) are given."""
+    e = np.sort(Fw[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    pairs, counts = np.unique(e, axis=0, return_counts=True)
+    Fs, vert_of, _ = cut(Fw, n, pairs[counts > 2])
+    Fs = Fs.copy()
+    nxt = len(vert_of)
+    extra = []
+    for f in np.flatnonzero((Fs[:, 0] == Fs[:, 1]) | (Fs[:, 1] == Fs[:, 2]) | (Fs[:, 0] == Fs[:, 2])):
+        seen = set()
+        for j in range(3):
+            if Fs[f, j] in seen:
+                extra.append(vert_of[Fs[f, j]])
+                Fs[f, j] = nxt
+                nxt += 1
+            seen.add(int(Fs[f, j]))
+    return Fs, np.concatenate([vert_of, np.asarray(extra, dtype=np.int64)])
+
+
 def split_charts(mesh: Mesh, seams: np.ndarray) -> list[Chart]:
     """The charts of ``mesh`` cut along ``seams``, each with its own compact vertices."""
     index, welded = weld(mesh.V)

@@ -74,6 +74,13 @@ _BPY = "Blender 5.0 (bpy 5.0.1), charts checked and retried (1)"
 BUILTIN: dict[str, MethodInfo] = _registry([
     _m("xatlas", "0.0.11", False, "github.com/jpcy/xatlas", "MIT",
        "xatlas charting + parameterization (its own packing)", "artuv_bench.methods.xatlas_method:XAtlas"),
+    _m("uvatlas", "open3d-cpu 0.20.0 (UVAtlas)", False, "Microsoft UVAtlas (isochart, Zhou et al. 2004) via Open3D",
+       "MIT", "compute_uvatlas: size 512, gutter 1 px, max stretch 1/6, one partition (not deterministic)",
+       "artuv_bench.methods.uvatlas_method:UVAtlas"),
+    _m("partuv", "partuv 0.1.2, geometric tree (1)", False,
+       "Wang et al. 2025, PartUV charting (its C++ core) on a geometric part tree, not PartField's", "see package",
+       "PartUV's top-down charting + ABF (threshold 1.25) on a Ward face tree of centroids and normals "
+       "(PartField's weights are not public here)", "artuv_bench.methods.partuv_method:PartUV"),
     _m("blender-smart", _BPY, False, "Blender Smart UV Project", "GPL-2.0-or-later",
        "Smart UV Project, angle limit 66 deg", "artuv_bench.methods.blender_methods:SmartProject"),
     _m("blender-angle", _BPY, True, "Blender Unwrap (Angle Based, ABF++)", "GPL-2.0-or-later",

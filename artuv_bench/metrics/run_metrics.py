@@ -26,6 +26,14 @@ RUN_METRICS: dict[str, MetricInfo] = {m.name: m for m in [
     MetricInfo("artuv_small_charts", False, "", "charts below the ArtUV training's minimum size (initialisation "
                "kept, not predicted)", "run"),
     MetricInfo("artuv_skipped_charts", False, "", "charts over the ArtUV size limit (initialisation kept)", "run"),
+    MetricInfo("uvatlas_charts", False, "", "UVAtlas: charts it reports", "run"),
+    MetricInfo("uvatlas_max_stretch", False, "", "UVAtlas: the largest chart stretch it reports (its own measure, "
+               "in [0, 1])", "run"),
+    MetricInfo("partuv_charts", False, "", "PartUV: charts of its layout", "run"),
+    MetricInfo("partuv_parts", False, "", "PartUV: parts of the hierarchy it charted separately", "run"),
+    MetricInfo("partuv_dropped_faces", False, "", "PartUV: faces it left out (zero area; given their vertices' "
+               "UVs)", "run"),
+    MetricInfo("partuv_distortion", False, "", "PartUV: its own distortion measure of the layout", "run"),
     MetricInfo("blender_charts", False, "", "Blender methods: charts of the layout (given seams, or the ones "
                "Smart Project cut)", "run"),
     MetricInfo("blender_charts_retried", False, "", "Blender methods: charts that came back broken (NaN, collapsed, "
