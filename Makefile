@@ -5,7 +5,7 @@ STAMP := $(VENV)/.installed
 DATA ?= $(if $(ARTUV_BENCH_DATA),$(ARTUV_BENCH_DATA),$(abspath ../shared/data))
 export ARTUV_BENCH_DATA := $(if $(wildcard $(DATA)),$(DATA),)
 
-.PHONY: venv demo test bench clean leaderboards
+.PHONY: venv demo test test-corpus bench clean leaderboards
 
 venv: $(STAMP)
 
@@ -23,6 +23,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# Checks over the whole shared corpus (minutes each): not part of make test.
+test-corpus: $(STAMP)
+	$(BIN)/python -m pytest -q -m corpus
 
 # Every speed benchmark; each rewrites its own section of docs/performance.md (scaling: docs/scaling.md)
 # with ratios measured within its run.

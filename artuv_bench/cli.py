@@ -104,9 +104,12 @@ def cmd_evaluate(args) -> int:
 
 def cmd_methods(args) -> int:
     from .catalog import method_infos
-    print(f"{'name':<20} {'version':<24} {'seams':<6} {'license':<18} reference")
-    for m in method_infos():
-        print(f"{m.name:<20} {m.version:<24} {'needs' if m.needs_seams else 'full':<6} {m.license:<18} {m.reference}")
+    infos = method_infos()
+    wn = max([4] + [len(m.name) for m in infos]) + 1
+    wv = max([7] + [len(m.version) for m in infos]) + 1
+    print(f"{'name':<{wn}} {'version':<{wv}} {'seams':<6} {'license':<18} reference")
+    for m in infos:
+        print(f"{m.name:<{wn}} {m.version:<{wv}} {'needs' if m.needs_seams else 'full':<6} {m.license:<18} {m.reference}")
     return 0
 
 

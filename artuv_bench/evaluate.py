@@ -199,19 +199,19 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
                 "import_path": cfg.import_path}  # seams are made before the method's code is contained
         res = method_info.failure() or run_worker(task, cfg.timeout)
         arrays = dict(np.load(task["out"])) if res.get("ok") else {}
-    if not res.get("ok"):
-        rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": res["reason"],
-                 "detail": res.get("detail", ""), "seam_provider": cfg.seams}]
+    def failed(reason: str, detail: str, provider: str) -> tuple[str, list[dict]]:
+        rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": reason,
+                 "detail": detail, "seam_provider": provider}]
         write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
         return "failed", rows
+
+    if not res.get("ok"):
+        return failed(res["reason"], res.get("detail", ""), cfg.seams)
     if cfg.method.startswith(SEAMS_PREFIX):  # a seam provider: its cut against the artist's, no layout
         try:
             values = measurer.submit(measure_seams, str(path), arrays["seams"]).result()
         except Exception as exc:
-            rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": "measure_failed",
-                     "detail": f"{type(exc).__name__}: {exc}"[:300], "seam_provider": res["seam_provider"]}]
-            write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
-            return "failed", rows
+            return failed("measure_failed", f"{type(exc).__name__}: {exc}"[:300], res["seam_provider"])
         values.update(seam_seconds=res["seam_seconds"])
         np.savez_compressed(folder / "_uv" / f"{bm.name}.npz", seams=arrays["seams"])
         rows = [{**base, "metric": k, "value": float(v), "status": "ok", "reason": "", "detail": "",
@@ -223,10 +223,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
                               method_info.needs_seams and cfg.benchmark.protocol == "given_seams", extra,
                               cfg.import_path).result()
     except Exception as exc:  # a layout the packer cannot take is the method's failure to report
-        rows = [{**base, "metric": "failed", "value": float("nan"), "status": "failed", "reason": "pack_failed",
-                 "detail": f"{type(exc).__name__}: {exc}"[:300], "seam_provider": res["seam_provider"]}]
-        write_table(folder / f"{bm.name}.parquet", pa.Table.from_pylist(rows, schema=RESULT_SCHEMA), RESULT_SCHEMA)
-        return "failed", rows
+        return failed("pack_failed", f"{type(exc).__name__}: {exc}"[:300], res["seam_provider"])
     values, packed_uv, packed_fuv = out
     values.update(runtime_s=res["seconds"], seam_seconds=res["seam_seconds"], peak_memory_mb=res["peak_memory_mb"],
                   runtime_total_s=res["seconds"] + res["seam_seconds"])

@@ -29,6 +29,28 @@ def cfg():
     return load_config(PIPELINES / "artuv200k.toml")
 
 
+@pytest.fixture(scope="session")
+def corpus(tmp_path_factory):
+    """The curation corpus built in code (test_curate.make_corpus): good shapes and every kind of bad file."""
+    from test_curate import make_corpus
+    return make_corpus(tmp_path_factory.mktemp("corpus"))
+
+
+@pytest.fixture(scope="session")
+def small_cfg():
+    from artuv_bench.config import PIPELINES, load_config
+    return load_config(PIPELINES / "artuv200k.toml", {"run": {"shard_size": 3}, "score": {"resolution": 96}})
+
+
+@pytest.fixture(scope="session")
+def reference(corpus, small_cfg, tmp_path_factory):
+    """``(out, summary)`` of the corpus curated with one job: what every engine and job count must equal."""
+    from artuv_bench.curate import runner
+    out = tmp_path_factory.mktemp("ref")
+    summary = runner.curate(corpus, out, small_cfg, jobs=1, progress=False)
+    return out, summary
+
+
 @pytest.fixture
 def guarded(monkeypatch):
     """Record every file opened (by any means Python offers) and fail on any network use."""

@@ -9,9 +9,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from artuv_bench.curate import runner
 from artuv_bench.execution import EngineError, check_engine, map_shards
-from test_curate import make_corpus, tables
+from test_curate import tables
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_METRICS_VARY = {"runtime_s", "runtime_total_s", "load_seconds", "seam_seconds", "peak_memory_mb", "pack_seconds",
@@ -21,22 +20,7 @@ distributed = pytest.importorskip("distributed")
 ray = pytest.importorskip("ray")
 
 
-@pytest.fixture(scope="module")
-def corpus(tmp_path_factory):
-    return make_corpus(tmp_path_factory.mktemp("corpus"))
-
-
-@pytest.fixture(scope="module")
-def small_cfg():
-    from artuv_bench.config import PIPELINES, load_config
-    return load_config(PIPELINES / "artuv200k.toml", {"run": {"shard_size": 3}, "score": {"resolution": 96}})
-
-
-@pytest.fixture(scope="module")
-def reference(corpus, small_cfg, tmp_path_factory):
-    out = tmp_path_factory.mktemp("ref")
-    runner.curate(corpus, out, small_cfg, jobs=1, progress=False)
-    return out
+# fixtures ``corpus``, ``small_cfg`` and ``reference`` (the one-job curation, ``(out, summary)``): conftest.py
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +85,7 @@ def test_cli_uses_an_existing_dask_scheduler_and_ray_cluster(reference, corpus, 
     assert load_config(toml) == small_cfg
     args = ["curate", str(corpus), "--config", str(toml), "--quiet"]
     assert main([*args, "--out", str(tmp_path / "dask"), "--backend", "dask", "--scheduler", dask_scheduler]) == 0
-    assert_same_tables(tmp_path / "dask", reference)
+    assert_same_tables(tmp_path / "dask", reference[0])
     assert worker_pids(tmp_path / "dask") and os.getpid() not in worker_pids(tmp_path / "dask")
     assert json.loads((tmp_path / "dask" / "run.json").read_text())["engine"].startswith(f"dask ({dask_scheduler}")
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
@@ -109,7 +93,7 @@ def test_cli_uses_an_existing_dask_scheduler_and_ray_cluster(reference, corpus, 
                            "--backend", "ray", "--address", ray_session], capture_output=True, text=True,
                           timeout=300, env=env, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert_same_tables(tmp_path / "ray", reference)
+    assert_same_tables(tmp_path / "ray", reference[0])
     assert json.loads((tmp_path / "ray" / "run.json").read_text())["engine"] == "ray (2 CPUs)"
     assert ray.is_initialized()  # the other driver left this session alone
     capsys.readouterr()

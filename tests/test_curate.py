@@ -46,22 +46,8 @@ def make_corpus(root: Path) -> Path:
     return root
 
 
-@pytest.fixture(scope="module")
-def corpus(tmp_path_factory):
-    return make_corpus(tmp_path_factory.mktemp("corpus"))
-
-
-@pytest.fixture(scope="module")
-def small_cfg():
-    from artuv_bench.config import PIPELINES, load_config
-    return load_config(PIPELINES / "artuv200k.toml", {"run": {"shard_size": 3}, "score": {"resolution": 96}})
-
-
-@pytest.fixture(scope="module")
-def reference(corpus, small_cfg, tmp_path_factory):
-    out = tmp_path_factory.mktemp("ref")
-    summary = runner.curate(corpus, out, small_cfg, jobs=1, progress=False)
-    return out, summary
+# fixtures ``corpus`` (make_corpus), ``small_cfg`` and ``reference`` (its one-job curation): conftest.py,
+# shared with test_backends.py so the reference curation runs once per session
 
 
 def tables(out: Path) -> dict[str, bytes]:

@@ -20,18 +20,30 @@ def manifest(data):
         return [r for r in csv.DictReader(fh) if r["role"] == "mesh" and r["file"].startswith("artist/")]
 
 
-def test_island_counts_match_the_manifest_for_every_artist_mesh(data, cfg):
-    """MANIFEST.csv counts islands on the raw file (no face clean-up): so do we here."""
+def _island_count_mismatches(data, cfg, rows):
     tol = cfg["split"]["uv_tolerance"]
     wrong = []
-    rows = manifest(data)
-    assert len(rows) > 800
     for r in rows:
         prims = load_object(data / r["file"], clean=False)
         n = sum(len(split_islands(p, 0.0, tol)) for p in prims if p.has_uv)
         if n != int(r["uv_islands"]):
             wrong.append((r["file"], n, r["uv_islands"]))
-    assert wrong == []
+    return wrong
+
+
+def test_island_counts_match_the_manifest_on_a_sample_of_artist_meshes(data, cfg):
+    """MANIFEST.csv counts islands on the raw file (no face clean-up): so do we here.  Every 16th
+    artist mesh (about 50, every format); the whole corpus is ``make test-corpus``."""
+    rows = manifest(data)
+    assert len(rows) > 800
+    assert _island_count_mismatches(data, cfg, rows[::16]) == []
+
+
+@pytest.mark.corpus
+def test_island_counts_match_the_manifest_for_every_artist_mesh(data, cfg):
+    rows = manifest(data)
+    assert len(rows) > 800
+    assert _island_count_mismatches(data, cfg, rows) == []
 
 
 @pytest.fixture(scope="module")

@@ -537,3 +537,29 @@ def test_one_metric_registry_and_no_name_twice():
     assert set(ALL_METRICS) == set(METRICS) | set(RUN_METRICS) and not set(METRICS) & set(RUN_METRICS)
     with pytest.raises(ValueError, match="registered twice"):
         _union(METRICS, {"distortion": METRICS["distortion"]})
+
+
+def test_a_union_geos_cannot_form_exactly_is_formed_again_on_a_fine_grid(monkeypatch):
+    """GEOS raises a TopologyException on some near-degenerate stacks of charts (PartUV's unpacked
+    teapot did); the overlap share is then computed with snap rounding instead of failing the mesh."""
+    import shapely
+    from shapely.errors import GEOSException
+
+    from artuv_bench.metrics import overlap_metrics as O
+
+    UV = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0], [1.5, 0], [0.5, 1]], float)
+    F = np.array([[0, 1, 2], [3, 4, 5]])
+    exact = O.overlap_pct(UV, F)
+    real = shapely.union_all
+    calls = []
+
+    def fragile(geoms, grid_size=None, **kw):
+        calls.append(grid_size)
+        if grid_size is None:
+            raise GEOSException("TopologyException: Ring edge missing")
+        return real(geoms, grid_size=grid_size, **kw)
+
+    monkeypatch.setattr(shapely, "union_all", fragile)
+    assert O.overlap_pct(UV, F) == pytest.approx(exact, rel=1e-6)
+    assert exact == pytest.approx(100 * 0.125 / 0.875)    # overlap 1/8 of the union 7/8
+    assert calls and all(c == pytest.approx(1.5 * O.UNION_GRID_REL) for c in calls if c is not None)

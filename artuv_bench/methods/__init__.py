@@ -78,7 +78,8 @@ BUILTIN: dict[str, MethodInfo] = _registry([
        "MIT", "compute_uvatlas: size 512, gutter 1 px, max stretch 1/6, one partition (not deterministic)",
        "artuv_bench.methods.uvatlas_method:UVAtlas"),
     _m("partuv", "partuv 0.1.2, geometric tree (1)", False,
-       "Wang et al. 2025, PartUV charting (its C++ core) on a geometric part tree, not PartField's", "see package",
+       "Wang et al. 2025, PartUV charting (its C++ core) on a geometric part tree, not PartField's",
+       "unstated (wheel metadata)",
        "PartUV's top-down charting + ABF (threshold 1.25) on a Ward face tree of centroids and normals "
        "(PartField's weights are not public here)", "artuv_bench.methods.partuv_method:PartUV"),
     _m("blender-smart", _BPY, False, "Blender Smart UV Project", "GPL-2.0-or-later",

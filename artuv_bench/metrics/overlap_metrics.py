@@ -74,6 +74,28 @@ def _total_uv_area(UV, F) -> float:
     return float(s[np.isfinite(s)].sum())
 
 
+#: snap-rounding grid of the retry of a union GEOS cannot form exactly, relative to the layout's extent
+UNION_GRID_REL = 1e-9
+
+
+def robust_union(geoms, extent: float):
+    """``shapely.union_all(geoms)``; where GEOS's exact noding fails on near-degenerate input (a
+    ``TopologyException``, seen on layouts of many stacked charts) the union is formed again with snap
+    rounding on a grid of ``UNION_GRID_REL * extent``, which moves vertices by at most that much."""
+    import shapely
+    from shapely.errors import GEOSException
+
+    try:
+        return shapely.union_all(geoms)
+    except GEOSException:
+        return shapely.union_all(geoms, grid_size=max(extent, 1e-300) * UNION_GRID_REL)
+
+
+def _extent(UV: np.ndarray) -> float:
+    ok = np.isfinite(UV).all(axis=1)
+    return float(np.ptp(UV[ok], axis=0).max()) if ok.any() else 1.0
+
+
 def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> float:
     """% of the used UV area covered more than once (module docstring): the union of the
     pairwise intersections over the union of the triangles, x 100; in [0, 100].
@@ -97,10 +119,11 @@ def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> fl
     where = {f: k for k, f in enumerate(involved)}
     ii = np.fromiter((where[f] for f in i), dtype=np.int64, count=len(i))
     jj = np.fromiter((where[f] for f in j), dtype=np.int64, count=len(j))
-    twice = float(shapely.union_all(shapely.intersection(tris[ii], tris[jj])).area)
+    extent = _extent(UV)
+    twice = float(robust_union(shapely.intersection(tris[ii], tris[jj]), extent).area)
     others = np.ones(len(F), dtype=bool)
     others[involved] = False
-    used = float(areas[others & finite].sum()) + float(shapely.union_all(tris).area)
+    used = float(areas[others & finite].sum()) + float(robust_union(tris, extent).area)
     return float(min(100.0, 100.0 * twice / used)) if used > 0 else float("nan")
 
 

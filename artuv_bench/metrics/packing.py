@@ -62,6 +62,7 @@ def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None) -> fl
     keep = np.flatnonzero(involved & (clipped > 0))
     if len(keep):
         box = shapely.box(0.0, 0.0, 1.0, 1.0)
-        union = shapely.union_all(shapely.polygons(UV[F[keep]]))
+        from .overlap_metrics import _extent, robust_union
+        union = robust_union(shapely.polygons(UV[F[keep]]), _extent(UV))
         total += float(shapely.area(shapely.intersection(union, box)))
     return 100.0 * total

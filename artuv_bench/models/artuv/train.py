@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..training import pick_device, truncate_csv
+from ..training import batch_indices as shared_batch_indices
+from ..training import pick_device, truncate_csv, warmup_cosine
 from ..checkpoint import load_checkpoint, save_checkpoint
 from .model import ArtUVConfig, ArtUVNet
 
@@ -96,30 +97,13 @@ def model_from_checkpoint(path, map_location="cpu") -> tuple[ArtUVNet, dict]:
 
 
 def _lr(step: int, cfg: TrainConfig) -> float:
-    if step < cfg.warmup:
-        return cfg.lr * (step + 1) / cfg.warmup
-    t = (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup)
-    return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, t))))
+    return warmup_cosine(step, cfg.lr, cfg.warmup, cfg.steps)
 
 
 def batch_indices(n: int, batch_size: int, seed: int, step: int, sizes: np.ndarray | None = None,
                   bucket: int = 8) -> tuple[int, np.ndarray]:
-    """The epoch and the island indices of ``step``: a function of (seed, step) only.
-
-    With ``sizes``, each epoch's shuffled order is cut into runs of ``bucket`` batches,
-    each run sorted by island size (so a batch pads little: attention is quadratic in
-    the largest island of the batch), then the batches are shuffled again.
-    """
-    per_epoch = max(1, n // batch_size)
-    epoch, k = divmod(step, per_epoch)
-    rng = np.random.default_rng(seed + epoch)
-    perm = rng.permutation(n)[:per_epoch * batch_size] if n >= batch_size else rng.permutation(n)
-    if sizes is not None and len(perm) > batch_size:
-        run = bucket * batch_size
-        perm = np.concatenate([c[np.argsort(sizes[c], kind="stable")] for c in np.split(perm, range(run, len(perm), run))])
-        batches = perm.reshape(-1, batch_size)[rng.permutation(per_epoch)]
-        return epoch, batches[k]
-    return epoch, perm[k * batch_size:(k + 1) * batch_size]
+    """The epoch and the island indices of ``step`` (:func:`..training.batch_indices`, ArtUV's seeding)."""
+    return shared_batch_indices(n, batch_size, seed, step, sizes, bucket, seeding="sum")
 
 
 LOSS_TERMS = ("recon", "silhouette", "distortion", "overlap")

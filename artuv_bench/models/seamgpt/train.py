@@ -69,7 +69,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..training import pick_device, truncate_csv
+from ..training import batch_indices as shared_batch_indices
+from ..training import pick_device, truncate_csv, warmup_cosine
 from ..checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .model import SeamGPT, SeamGPTConfig, sample_condition
 
@@ -323,29 +324,12 @@ def collate(seqs: list[np.ndarray], conds: list[np.ndarray], pad: int):
 
 def batch_indices(n: int, batch_size: int, seed: int, step: int, sizes: np.ndarray | None = None,
                   bucket: int = 8) -> tuple[int, np.ndarray]:
-    """The epoch and the object indices of ``step``: a function of (seed, step) only.
-
-    Each epoch's shuffled order is cut into runs of ``bucket`` batches, each run sorted by
-    ``sizes`` (so a batch pads little), then the batches are shuffled again.
-    """
-    per_epoch = max(1, n // batch_size)
-    epoch, k = divmod(step, per_epoch)
-    rng = np.random.default_rng([seed, epoch])
-    perm = rng.permutation(n)[:per_epoch * batch_size] if n >= batch_size else rng.permutation(n)
-    if sizes is not None and len(perm) > batch_size:
-        run = bucket * batch_size
-        perm = np.concatenate([c[np.argsort(sizes[c], kind="stable")]
-                               for c in np.split(perm, range(run, len(perm), run))])
-        return epoch, perm.reshape(-1, batch_size)[rng.permutation(per_epoch)][k]
-    return epoch, perm[k * batch_size:(k + 1) * batch_size]
+    """The epoch and the object indices of ``step`` (:func:`..training.batch_indices`, SeamGPT's seeding)."""
+    return shared_batch_indices(n, batch_size, seed, step, sizes, bucket, seeding="pair")
 
 
 def _lr(step: int, cfg: TrainConfig) -> float:
-    lr = cfg.learning_rate()
-    if step < cfg.warmup:
-        return lr * (step + 1) / cfg.warmup
-    t = (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup)
-    return lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, t))))
+    return warmup_cosine(step, cfg.learning_rate(), cfg.warmup, cfg.steps)
 
 
 def loss_and_accuracy(net: SeamGPT, tokens, mask, cond):
