@@ -65,6 +65,13 @@ DIFFERENCES = {
         "15 shapes) also points to larger meshes. We count fragments as UV islands (connected components "
         "of faces sharing UV vertices), which is what xatlas calls charts; we have not found a definition "
         "under which our files give 1,292.",
+        "UVAtlas and PartUV (not in the paper) are run here: `uvatlas` through Open3D, one run of a "
+        "non-deterministic solver; `partuv` is PartUV's charting core given a geometric face tree, not "
+        "PartField's learned hierarchy (docs/evaluation.md). PartUV's own paper reports 48.6 charts per "
+        "mesh against xatlas's 975 on its Common Shapes set (not these files).",
+        "The common packer (xatlas, chart rotation on) mirrors some charts (2,190 of cow's 5,804 faces change "
+        "winding after packing, measured 2026-12-15). The metrics read on the packed layout (`distortion`, "
+        "`utilization`) do not change under a mirror; the packed UVs saved and drawn in the report do.",
     ],
     "artuv": [
         "Test set: 100 CC0 base meshes with artist UVs chosen by a salted content hash, not the paper's "
@@ -84,9 +91,9 @@ DIFFERENCES = {
         "`boundary_axis_alignment` the same after turning each chart to its rectangle; with `l1_artist` and "
         "`rectangularity` they are measurable proxies, not the study's score.",
         "Maya and 3DsMax are not available here; their rows (and ArtUV's) are the paper's. "
-        "meshlab-voronoi is not in this table: on these small multi-part meshes it ran for minutes per mesh "
-        "without finishing (the first five all passed 2 minutes), so a full run would take hours at the "
-        "600 s timeout.",
+        "meshlab-voronoi ran with a 30 s timeout (120 s on the first 23 meshes computed): where it "
+        "finishes it takes 0.5-3.2 s, but on most of these small multi-part meshes it hangs, so its "
+        "row is mostly timeout failures.",
     ],
 }
 DIFFERENCES["artuv-real"] = [
