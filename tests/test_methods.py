@@ -108,3 +108,21 @@ def test_module_attribute_specs_load_or_say_what_is_wrong():
         load_spec("no_colon_here", "a hook")
     with pytest.raises(ModuleNotFoundError):
         load_spec("no_such_module_anywhere:f")
+
+
+def test_a_libigl_lscm_that_raises_is_the_reason_lscm_failed(monkeypatch):
+    """libigl raised RuntimeError("igl::lscm failed") on a realistic chart: that is the method's stable
+    reason ``lscm_failed``, not the generic ``exception`` (the rows said ``exception`` before)."""
+    import igl
+
+    from artuv_bench.charts import split_charts, uv_seams
+
+    def broken(*a, **k):
+        raise RuntimeError("igl::lscm failed")
+
+    monkeypatch.setattr(igl, "lscm", broken)
+    m = cylinder_three_islands(12)
+    with pytest.raises(MethodError) as err:
+        get_method("igl-lscm").unwrap(m, uv_seams(m))
+    assert err.value.reason == "lscm_failed" and "igl::lscm failed" in err.value.detail
+    assert split_charts(m, uv_seams(m))

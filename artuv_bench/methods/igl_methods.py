@@ -29,7 +29,7 @@ def lscm_chart(ch: Chart) -> np.ndarray:
     except UnwrapError as exc:
         if exc.reason == "lscm_no_boundary":
             raise MethodError("closed_chart", f"a chart of {len(ch.F)} faces has no boundary") from None
-        raise MethodError("lscm_failed", "libigl LSCM returned NaN") from None
+        raise MethodError("lscm_failed", exc.detail) from None
 
 
 def slim_chart(ch: Chart, iterations: int) -> tuple[np.ndarray, bool]:

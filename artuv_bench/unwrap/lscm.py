@@ -24,8 +24,11 @@ def lscm(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
     d = ((P[:, None] - P[None]) ** 2).sum(-1)
     i, j = np.unravel_index(np.argmax(d), d.shape)
     t0 = time.perf_counter()
-    res = igl.lscm(np.ascontiguousarray(V, dtype=np.float64), F64, np.array([bnd[i], bnd[j]], dtype=np.int64),
-                   np.array([[0.0, 0.0], [1.0, 0.0]]))
+    try:
+        res = igl.lscm(np.ascontiguousarray(V, dtype=np.float64), F64, np.array([bnd[i], bnd[j]], dtype=np.int64),
+                       np.array([[0.0, 0.0], [1.0, 0.0]]))
+    except RuntimeError as exc:  # libigl's own failure (its solver found no solution): a reason, not a crash
+        raise UnwrapError("lscm_failed", f"libigl LSCM raised: {exc}"[:300]) from None
     secs = time.perf_counter() - t0
     uv = np.asarray(res[0] if isinstance(res, tuple) else res, dtype=np.float64)
     if uv.shape != (len(V), 2) or not np.isfinite(uv).all():
