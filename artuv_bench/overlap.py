@@ -1,17 +1,28 @@
 """UV overlap: triangle pairs whose images share positive area.
 
 Candidates are the pairs of triangles whose bounding boxes overlap (a numpy
-uniform grid over the boxes with a sweep along x inside each cell).  Pairs that
-share a UV edge or a UV vertex (an index in ``F``) are mostly decided by an
-orientation test around the shared edge or vertex; the rest go through a
-vectorised separating-axis test that discards pairs that only touch, and
-shapely's exact clipping measures the few pairs left.
+uniform grid over the boxes with a sweep along x inside each cell; every pair's
+boxes tested directly when there are few triangles).  Pairs that share a UV edge
+or a UV vertex (an index in ``F``) are mostly decided by an orientation test
+around the shared edge or vertex; the rest go through a vectorised
+separating-axis test that discards pairs that only touch, and shapely's exact
+clipping measures the few pairs left.
+
+Every test but the shared-index one is a function of the two triangles' corner
+coordinates alone, so triangles with bitwise-equal corners (stacked copies of an
+island on a tiling texture: millions of pairs in some artist files) form one
+class, and each distinct pair of classes goes through the separating-axis test
+and shapely once; its answer is the one each of its pairs would get.  When most
+triangles are copies, the candidates are found among the classes and expanded
+to their members.  Neither changes a result: the same pairs, the same areas.
 
 Touching triangles (a shared edge or vertex) intersect in zero area and never
 count; ``rel_tol`` sets the share of the smaller triangle's area above which an
 intersection is an overlap, so float noise along shared edges is ignored.
 """
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 import shapely
@@ -158,13 +169,14 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
 
 # ---------------------------------------------------------------- candidate pairs
 
-def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray):
+def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, group: np.ndarray | None = None):
     """Yield batches ``(a, b)``, ``a < b``, of all pairs of boxes ``[x0, x1] x [y0, y1]``
-    (each of positive width and height) that overlap with positive area, each pair once.
+    (each of positive width and height) that overlap with positive area, each pair once;
+    with ``group``, only the pairs of boxes of one group.
 
     A uniform grid of cells; inside a cell the boxes are sorted by ``x0`` and swept.
     A pair is reported only in the cell holding the low corner of the intersection
-    of its boxes.
+    of its boxes.  With groups, every group has its own cells.
     """
     m = len(x0)
     ox, oy = x0.min(), y0.min()
@@ -188,13 +200,17 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray):
     nyt = ny[tri]
     ex, ey = local // nyt, local % nyt  # cell offsets from the box's low corner cell
     key = (cx0[tri] + ex) * (int(cy0.max() + ny.max()) + 1) + (cy0[tri] + ey)
-    order = np.argsort(key, kind="stable")
+    order = np.argsort(key, kind="stable") if group is None else np.lexsort((key, group[tri]))
     tri, key = tri[order], key[order]
     # 1: the box starts in this cell in x, 2: in y; a pair's low corner cell is where
     # (in x, and in y) one of the two boxes starts
     code = (ex[order] == 0).view(np.uint8) | ((ey[order] == 0).view(np.uint8) << 1)
     E = len(tri)
-    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    cut = key[1:] != key[:-1]
+    if group is not None:
+        gt = group[tri]
+        cut |= gt[1:] != gt[:-1]
+    start = np.flatnonzero(np.r_[True, cut])
     end = np.r_[start[1:], E]
     follow = np.repeat(end, end - start) - np.arange(E) - 1  # later entries of the same cell
     bx0, bx1, by0, by1 = x0[tri], x1[tri], y0[tri], y1[tri]
@@ -221,7 +237,244 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray):
         yield np.concatenate(buf_a), np.concatenate(buf_b)
 
 
+# ---------------------------------------------------------------- classes of equal triangles
+
+def _corner_classes(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(cls (m,), rep (k,))``: triangles whose corners ``X, Y (m, 3)`` (float64, in
+    ``F``'s order) are equal bit for bit share a class; ``rep[c]`` is one triangle of class ``c``."""
+    m = len(X)
+    C = np.ascontiguousarray(np.concatenate([X, Y], axis=1)).view(np.uint64)  # bits: -0.0 is not 0.0
+    order = np.lexsort(C.T[::-1])
+    S = C[order]
+    new = np.ones(m, dtype=bool)
+    new[1:] = (S[1:] != S[:-1]).any(axis=1)
+    cls = np.empty(m, dtype=np.int64)
+    cls[order] = np.cumsum(new) - 1
+    return cls, order[new]
+
+
+def _class_pairs(cls: np.ndarray, n_cls: int, a: np.ndarray, b: np.ndarray):
+    """The distinct ordered class pairs of the triangle pairs ``a, b``: ``(ca, cb, inverse)``."""
+    key = cls[a]
+    key *= n_cls
+    key += cls[b]
+    if n_cls * n_cls <= max(len(key), 1 << 16):  # a table over all class pairs instead of a sort
+        seen = np.zeros(n_cls * n_cls, dtype=bool)
+        seen[key] = True
+        uniq = np.flatnonzero(seen)
+        slot = np.cumsum(seen) - 1
+        inv = slot[key]
+    else:
+        uniq, inv = np.unique(key, return_inverse=True)
+    return uniq // n_cls, uniq % n_cls, inv.reshape(-1)
+
+
+def _products(oa: np.ndarray, la: np.ndarray, ob: np.ndarray, lb: np.ndarray):
+    """Yield batches ``(seg, ia, ib)``: every ``(oa[s] + u, ob[s] + v)``, ``u < la[s]``, ``v < lb[s]``
+    of the segments ``s``, about ``_BATCH`` at a time (a segment's rows are cut to fit)."""
+    keep = (la > 0) & (lb > 0)
+    seg = np.flatnonzero(keep)
+    oa, la, ob, lb = oa[keep], la[keep], ob[keep], lb[keep]
+    # cut the rows of segments larger than a batch: pieces of at most `rows` rows each
+    rows = np.maximum(_BATCH // lb, 1)
+    n_piece = -(-la // rows)
+    if (n_piece > 1).any():
+        piece = np.repeat(np.arange(len(la)), n_piece)
+        first = np.arange(len(piece)) - np.repeat(np.cumsum(n_piece) - n_piece, n_piece)
+        start = first * rows[piece]
+        seg, ob, lb = seg[piece], ob[piece], lb[piece]
+        oa, la = oa[piece] + start, np.minimum(la[piece] - start, rows[piece])
+    size = la * lb
+    end = np.cumsum(size)
+    lo = 0
+    while lo < len(size):
+        base = end[lo] - size[lo]
+        hi = max(int(np.searchsorted(end, base + _BATCH, "right")), lo + 1)
+        s = size[lo:hi]
+        k = np.repeat(np.arange(lo, hi), s)
+        local = np.arange(int(s.sum())) - np.repeat(end[lo:hi] - s - base, s)
+        yield seg[k], oa[k] + local // lb[k], ob[k] + local % lb[k]
+        lo = hi
+
+
+def _stacked_pairs(x0, y0, x1, y1, cls, rep, nd, sat_separated):
+    """Yield batches ``(a, b)``, ``a < b``, of the triangle pairs (at least one of them needed,
+    when ``nd`` is given) whose boxes overlap and that the separating-axis test does not separate,
+    found among the classes of equal triangles and expanded to their members.
+
+    The boxes and the separating-axis test are functions of the corners (the test is symmetric
+    in its two triangles), so a pair of triangles passes both exactly when its pair of classes
+    does; a triangle's pairs within its own class are those of the class with itself.
+    """
+    n_cls = len(rep)
+    r = rep
+    pa, pb = [], []
+    own = np.arange(n_cls)  # a class with itself: equal boxes overlap
+    for a, b in itertools.chain([(own, own)], _box_pairs(x0[r], y0[r], x1[r], y1[r])):
+        k = ~sat_separated(rep[a], rep[b])
+        pa.append(a[k])
+        pb.append(b[k])
+    pa, pb = np.concatenate(pa), np.concatenate(pb)
+    # members by class, the needed ones first
+    needed = np.ones(len(cls), dtype=bool) if nd is None else nd
+    members = np.lexsort((~needed, cls))
+    count = np.bincount(cls, minlength=n_cls)
+    start = np.cumsum(count) - count
+    n_need = np.bincount(cls, weights=needed, minlength=n_cls).astype(np.int64)
+    same = pa == pb
+    # the needed of one class x all of the other, and (two classes) its not needed x the other's needed
+    qa, qb = pa[~same], pb[~same]
+    oa = np.concatenate([start[pa], start[qa] + n_need[qa]])
+    la = np.concatenate([n_need[pa], count[qa] - n_need[qa]])
+    ob = np.concatenate([start[pb], start[qb]])
+    lb = np.concatenate([count[pb], n_need[qb]])
+    self_seg = np.concatenate([same, np.zeros(int((~same).sum()), dtype=bool)])
+    for seg, ia, ib in _products(oa, la, ob, lb):
+        a, b = members[ia], members[ib]
+        k = a != b
+        if nd is not None:  # two needed members of one class: the pair once
+            k &= ~self_seg[seg] | ~nd[b] | (a < b)
+        else:
+            k &= ~self_seg[seg] | (a < b)
+        a, b = a[k], b[k]
+        yield np.minimum(a, b), np.maximum(a, b)
+
+
+def _shared_vertex(FL: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+    """``(m,) bool``: triangles with a vertex index that a triangle of another group also uses;
+    a pair from two groups can share an index only if both are marked.  None: all are."""
+    flat = FL.reshape(-1)
+    order = np.argsort(flat, kind="stable")
+    fs, gs = flat[order], np.repeat(g, 3)[order]
+    mixed = fs[1:][(fs[1:] == fs[:-1]) & (gs[1:] != gs[:-1])]  # vertices in two or more groups
+    if len(mixed) == 0:
+        return np.zeros(len(FL), dtype=bool)
+    mark = np.zeros(int(flat.max()) + 1, dtype=bool)
+    mark[mixed] = True
+    mark = mark[FL].any(axis=1)
+    return None if mark.all() else mark
+
+
+def _small_pairs(x0, y0, x1, y1):
+    """The pairs ``a < b`` of boxes overlapping with positive area, tested one by one (few boxes)."""
+    a, b = np.triu_indices(len(x0), k=1)
+    k = (x0[a] < x1[b]) & (x0[b] < x1[a]) & (y0[a] < y1[b]) & (y0[b] < y1[a])
+    yield a[k], b[k]
+
+
 # ---------------------------------------------------------------- overlapping pairs
+
+#: at most this many triangles: candidate pairs by testing every pair's boxes (no grid)
+_SMALL = 96
+#: at most this share of distinct triangles (by corners): pairs found among the classes
+_STACKED = 0.5
+
+
+class _Triangles:
+    """The live triangles of ``UV, F`` (positive UV area, finite) and what every test needs of them."""
+
+    def __init__(self, UV: np.ndarray, F: np.ndarray):
+        F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+        UV = np.asarray(UV)
+        signed = signed_areas_2d(UV, F)
+        self.area = np.abs(signed)  # in the input's precision: which triangles are degenerate, the threshold
+        UV = UV.astype(np.float64, copy=False)  # the geometry in float64
+        live = np.flatnonzero((self.area > 0) & np.isfinite(self.area))
+        FL = F[live]
+        X, Y = UV[FL, 0], UV[FL, 1]
+        fin = np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)
+        if not fin.all():
+            live, FL, X, Y = live[fin], FL[fin], X[fin], Y[fin]
+        self.UV, self.live, self.FL, self.X, self.Y = UV, live, FL, X, Y
+        self.n = len(live)
+        if self.n < 2:
+            return
+        self.sign = np.sign(signed[live] if signed.dtype == np.float64 else signed_areas_2d(UV, FL))  # windings
+        self.x0 = np.minimum(np.minimum(X[:, 0], X[:, 1]), X[:, 2])
+        self.x1 = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2])
+        self.y0 = np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
+        self.y1 = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2])
+        self.cols = tuple(np.ascontiguousarray(FL[:, k]) for k in range(3))
+        self.D = None  # separating-axis data of all triangles, made once many pairs need it
+
+    @property
+    def boxes(self):
+        return self.x0, self.y0, self.x1, self.y1
+
+    def separated(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        X, Y = self.X, self.Y
+        if self.D is None and 4 * len(a) < len(X):
+            DA, DB = _sat_data(X[a], Y[a]), _sat_data(X[b], Y[b])
+        else:
+            self.D = _sat_data(X, Y) if self.D is None else self.D
+            DA, DB = self.D[a], self.D[b]
+        return _sat_separated(DA, DB, SAT_REL_TOL)
+
+    def measure(self, batches, rel_tol: float, g=None, nd=None, shared=None, cls=None, rep=None,
+                checked: bool = False):
+        """``(i, j, area)`` of the candidate pairs ``batches`` yields (``a < b``, each pair once) that
+        overlap: from different groups ``g``, at least one needed ``nd``, not told apart by their
+        shared indices (only pairs of triangles both marked in ``shared`` can have one), nor by the
+        separating-axis test (unless ``checked``: the batches passed it), by more than ``rel_tol``
+        of the smaller triangle's area.  With classes of equal triangles ``cls, rep``, each
+        distinct pair of classes is tested and measured once."""
+        n, empty = self.n, np.zeros(0, dtype=np.int64)
+        n_cls = n if rep is None else len(rep)
+        dedup = n_cls < n
+        keep = []  # the pairs as keys a * n + b (one array, not two: some objects have millions of pairs)
+        for a, b in batches:
+            if g is not None:
+                k = g[a] != g[b]
+                a, b = a[k], b[k]
+            if nd is not None and not checked:
+                k = nd[a] | nd[b]
+                a, b = a[k], b[k]
+            # most candidates only touch along an edge/vertex; pairs without a common index never do
+            if shared is None:
+                k = ~_topology_disjoint(self.UV, self.cols, self.sign, a, b)
+            else:
+                k = np.ones(len(a), dtype=bool)
+                t = np.flatnonzero(shared[a] & shared[b])
+                if len(t):
+                    k[t] = ~_topology_disjoint(self.UV, self.cols, self.sign, a[t], b[t])
+            if not checked:
+                a, b = a[k], b[k]
+                if len(a) == 0:
+                    continue
+                if dedup:  # one separating-axis test per distinct pair of classes, on a representative pair
+                    ca, cb, inv = _class_pairs(cls, n_cls, a, b)
+                    k = ~self.separated(rep[ca], rep[cb])[inv]
+                else:
+                    k = ~self.separated(a, b)
+            a, b = a[k], b[k]
+            if len(a):
+                a *= n
+                a += b
+                keep.append(a)
+        if not keep:
+            return empty, empty, np.zeros(0)
+        key = np.concatenate(keep) if len(keep) > 1 else keep[0]
+        del keep
+        key.sort()  # pairs are distinct: sorting the keys sorts them by (a, b)
+        a, b = np.divmod(key, n)
+        del key
+        if dedup:  # shapely once per distinct ordered pair of classes: the same coordinates, the same area
+            ca, cb, pinv = _class_pairs(cls, n_cls, a, b)
+            ta, tb = rep[ca], rep[cb]
+        else:
+            ta, tb, pinv = a, b, None
+        used, inv = np.unique(np.concatenate([ta, tb]), return_inverse=True)
+        polys = shapely.polygons(self.UV[self.FL[used]])
+        inter = shapely.area(shapely.intersection(polys[inv[:len(ta)]], polys[inv[len(ta):]]))
+        # the threshold is a function of the corners too (the areas are the input's): decided per class pair
+        live, area = self.live, self.area
+        hit = inter > rel_tol * np.minimum(area[live[ta]], area[live[tb]])
+        if pinv is not None:
+            hit, inter = hit[pinv], inter[pinv]
+        if not hit.all():
+            a, b, inter = a[hit], b[hit], inter[hit]
+        return live[a], live[b], inter
+
 
 def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
                       group: np.ndarray | None = None,
@@ -235,62 +488,44 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
     Degenerate triangles (zero UV area) take part in no pair, nor do triangles with
     non-finite UVs.  Pairs come sorted by ``(i, j)``; the areas are shapely's.
     """
-    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
-    UV = np.asarray(UV)
-    signed = signed_areas_2d(UV, F)
-    area = np.abs(signed)  # in the input's precision: which triangles are degenerate, the threshold
-    UV = UV.astype(np.float64, copy=False)  # the geometry in float64
-    empty = np.zeros(0, dtype=np.int64)
-    live = np.flatnonzero((area > 0) & np.isfinite(area))
-    FL = F[live]
-    X, Y = UV[FL, 0], UV[FL, 1]
-    fin = np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)
-    if not fin.all():
-        live, FL, X, Y = live[fin], FL[fin], X[fin], Y[fin]
-    if len(live) < 2:
+    T = _Triangles(UV, F)
+    if T.n < 2:
+        empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0)
-    sign = np.sign(signed[live] if signed.dtype == np.float64 else signed_areas_2d(UV, FL))  # windings
-    g = None if group is None else np.asarray(group)[live]
-    nd = None if need is None else np.asarray(need, dtype=bool)[live]
-    x0 = np.minimum(np.minimum(X[:, 0], X[:, 1]), X[:, 2])
-    x1 = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2])
-    y0 = np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
-    y1 = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2])
-    cols = tuple(np.ascontiguousarray(FL[:, k]) for k in range(3))
-    D = None  # separating-axis data of all triangles, made once many pairs need it
+    g = None if group is None else np.asarray(group)[T.live]
+    nd = None if need is None else np.asarray(need, dtype=bool)[T.live]
+    shared = None if g is None else _shared_vertex(T.FL, g)
+    cls = rep = None
+    if T.n > _SMALL:
+        cls, rep = _corner_classes(T.X, T.Y)
+    stacked = rep is not None and len(rep) <= _STACKED * T.n
+    if stacked:  # the separating-axis test is done on the classes, before the expansion to triangles
+        batches = _stacked_pairs(*T.boxes, cls, rep, nd, T.separated)
+    else:
+        batches = (_small_pairs if T.n <= _SMALL else _box_pairs)(*T.boxes)
+    return T.measure(batches, rel_tol, g, nd, shared, cls, rep, checked=stacked)
 
-    keep_a, keep_b = [], []
-    for a, b in _box_pairs(x0, y0, x1, y1):
-        if g is not None:
-            k = g[a] != g[b]
-            a, b = a[k], b[k]
-        if nd is not None:
-            k = nd[a] | nd[b]
-            a, b = a[k], b[k]
-        k = ~_topology_disjoint(UV, cols, sign, a, b)  # most candidates only touch along an edge/vertex
-        a, b = a[k], b[k]
-        if len(a) == 0:
-            continue
-        if D is None and 4 * len(a) < len(X):
-            DA, DB = _sat_data(X[a], Y[a]), _sat_data(X[b], Y[b])
-        else:
-            D = _sat_data(X, Y) if D is None else D
-            DA, DB = D[a], D[b]
-        k = ~_sat_separated(DA, DB, SAT_REL_TOL)
-        keep_a.append(a[k])
-        keep_b.append(b[k])
-    a = np.concatenate(keep_a) if keep_a else empty
-    b = np.concatenate(keep_b) if keep_b else empty
-    if len(a) == 0:
+
+def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,
+                             rel_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`overlapping_pairs` of each group's triangles on their own, for all groups at once (many
+    charts without a call each): the pairs ``(i, j)``, ``i < j``, within one group that overlap, in
+    ``(i, j)`` order, with the same areas as each group's own call gives its pairs."""
+    T = _Triangles(UV, F)
+    if T.n < 2:
+        empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0)
-    o = np.lexsort((b, a))
-    a, b = a[o], b[o]
-    used, inv = np.unique(np.concatenate([a, b]), return_inverse=True)
-    polys = shapely.polygons(UV[FL[used]])
-    inter = shapely.area(shapely.intersection(polys[inv[:len(a)]], polys[inv[len(a):]]))
-    i, j = live[a], live[b]
-    hit = inter > rel_tol * np.minimum(area[i], area[j])
-    return i[hit], j[hit], inter[hit]
+    g = np.asarray(group)[T.live]
+    cls = rep = None
+    if T.n > _SMALL:
+        cls, rep = _corner_classes(T.X, T.Y)
+    if T.n <= _SMALL:
+        a, b = next(_small_pairs(*T.boxes))
+        k = g[a] == g[b]
+        batches = [(a[k], b[k])]
+    else:
+        batches = _box_pairs(*T.boxes, group=g)
+    return T.measure(batches, rel_tol, cls=cls, rep=rep)
 
 
 def overlap_area(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6) -> float:

@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..geometry import folded_faces
-from ..overlap import overlapping_pairs
+from ..overlap import overlapping_pairs, overlapping_pairs_within
 from .base import STATUS_FIELDS, Stage, StageResult, status
 from .split import island_arrays
 
@@ -28,18 +28,42 @@ REL_3D_AREA_EPS = 1e-12
 
 
 def degenerate_reason(V, F, UV) -> str:
-    if not (np.isfinite(V).all() and np.isfinite(UV).all()):
-        return "non-finite position or UV"
-    e = V[F[:, [1, 2, 0]]] - V[F]
-    scale = float(np.linalg.norm(e, axis=2).sum()) ** 2
-    a3 = 0.5 * np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1).sum()
-    if a3 <= REL_3D_AREA_EPS * max(scale, 1e-300):
-        return "zero 3D area"
-    d = UV[F[:, [1, 2]]] - UV[F[:, [0, 0]]]
-    auv = 0.5 * np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]).sum()
-    if auv <= UV_AREA_EPS:
-        return "zero UV area"
-    return ""
+    return degenerate_reasons([(V, F, UV)])[0]
+
+
+def degenerate_reasons(arrays) -> list[str]:
+    """:func:`degenerate_reason` of each ``(V, F, UV)`` island, the per-face terms computed for all at once
+    (each island's sums are over its own faces' run, in its own order: the same sums)."""
+    if not arrays:
+        return []
+    V = [np.asarray(a[0]).reshape(-1, 3) for a in arrays]
+    UV = [np.asarray(a[2]).reshape(-1, 2) for a in arrays]
+    nv, nuv = np.cumsum([0] + [len(x) for x in V]), np.cumsum([0] + [len(x) for x in UV])
+    nf = np.cumsum([0] + [len(a[1]) for a in arrays])
+    F = [np.asarray(a[1], dtype=np.int64).reshape(-1, 3) for a in arrays]
+    FV = np.concatenate([f + nv[k] for k, f in enumerate(F)])
+    FUV = np.concatenate([f + nuv[k] for k, f in enumerate(F)])
+    V, UV = np.concatenate(V), np.concatenate(UV)
+    bad_v = np.r_[0, np.cumsum(~np.isfinite(V).all(axis=1))]
+    bad_uv = np.r_[0, np.cumsum(~np.isfinite(UV).all(axis=1))]
+    with np.errstate(invalid="ignore", over="ignore"):  # islands with non-finite values are decided first
+        e = V[FV[:, [1, 2, 0]]] - V[FV]
+        edge = np.linalg.norm(e, axis=2)
+        cross = np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1)
+        d = UV[FUV[:, [1, 2]]] - UV[FUV[:, [0, 0]]]
+        uv = np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0])
+    out = []
+    for k in range(len(arrays)):
+        lo, hi = nf[k], nf[k + 1]
+        if bad_v[nv[k + 1]] > bad_v[nv[k]] or bad_uv[nuv[k + 1]] > bad_uv[nuv[k]]:
+            out.append("non-finite position or UV")
+        elif 0.5 * cross[lo:hi].sum() <= REL_3D_AREA_EPS * max(float(edge[lo:hi].sum()) ** 2, 1e-300):
+            out.append("zero 3D area")
+        elif 0.5 * uv[lo:hi].sum() <= UV_AREA_EPS:
+            out.append("zero UV area")
+        else:
+            out.append("")
+    return out
 
 
 class Filter(Stage):
@@ -54,13 +78,25 @@ class Filter(Stage):
         *STATUS_FIELDS,
     ])
 
+    #: the split columns the checks read
+    _COLUMNS = ("island_id", "object_id", "primitive", "island", "n_vertices", "nonmanifold_edges", "boundary_loops",
+                "euler", "vertices", "faces", "uv")
+
     def process(self, inputs, cfg):
         c = cfg["filter"]
         df = inputs["split"]
         df = df[(df["status"] == "ok") & (df["island"] >= 0)] if len(df) else df
         rows = []
-        for (_oid, _prim), group in df.groupby(["object_id", "primitive"], sort=True):
-            rows.extend(self._primitive(group.to_dict("records"), c))
+        if len(df):
+            # the primitives in groupby's order (sorted keys, rows in table order), only the columns
+            # read here turned into records, once
+            code = df.groupby(["object_id", "primitive"], sort=True).ngroup().to_numpy(dtype=np.float64)
+            order = np.flatnonzero(code >= 0)  # rows of no group (null keys) are in none
+            order = order[np.argsort(code[order], kind="stable")]
+            records = df.iloc[order][list(self._COLUMNS)].to_dict("records")
+            cuts = np.flatnonzero(np.diff(code[order])) + 1
+            for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(order)]):
+                rows.extend(self._primitive(records[lo:hi], c))
         if c["drop_overlapping_objects"]:
             overlapping = {r["object_id"] for r in rows if r["cross_overlap_islands"] > 0}
             for r in rows:
@@ -70,20 +106,23 @@ class Filter(Stage):
 
     def _primitive(self, islands: list[dict], c: dict) -> list[dict]:
         arrays = [island_arrays(r) for r in islands]
-        degenerate = [degenerate_reason(*a) for a in arrays]
+        degenerate = degenerate_reasons(arrays)
         checks = [self._shape_reason(r, len(V), deg, c) for r, (V, _F, _UV), deg in zip(islands, arrays, degenerate)]
-        cross = self._cross_overlap(arrays, degenerate, [not reason for reason, _ in checks], c["overlap_rel_area"])
+        wanted = [not reason for reason, _ in checks]
+        cross = self._cross_overlap(arrays, degenerate, wanted, c["overlap_rel_area"])
+        own = self._own_overlap(arrays, wanted, c["overlap_rel_area"])
         out = []
-        for r, (V, F, UV), (reason, detail), (n_other, a_other) in zip(islands, arrays, checks, cross):
+        for n, r in enumerate(islands):
+            (_V, F, UV), (reason, detail), (n_other, a_other) = arrays[n], checks[n], cross[n]
             row = {k: r[k] for k in ("island_id", "object_id", "primitive", "island", "n_vertices")}
             row.update(n_folded=-1, overlap_pairs=-1, overlap_area=-1.0,
                        cross_overlap_islands=n_other, cross_overlap_area=a_other)
             if not reason:
                 folded = int(folded_faces(UV, F).sum())
-                i, _j, area = overlapping_pairs(UV, F, c["overlap_rel_area"])
-                row.update(n_folded=folded, overlap_pairs=len(i), overlap_area=float(area.sum()))
-                if folded or len(i):
-                    reason, detail = "uv_overlap", f"{folded} folded faces, {len(i)} overlapping triangle pairs"
+                n_pairs, area = own[n]
+                row.update(n_folded=folded, overlap_pairs=n_pairs, overlap_area=area)
+                if folded or n_pairs:
+                    reason, detail = "uv_overlap", f"{folded} folded faces, {n_pairs} overlapping triangle pairs"
                 elif c["drop_cross_island_overlap"] and n_other:
                     reason, detail = "overlaps_other_island", f"overlaps {n_other} other islands"
             row.update(status(reason, detail))
@@ -106,6 +145,26 @@ class Filter(Stage):
         return "", ""
 
     @staticmethod
+    def _own_overlap(arrays, wanted, rel_tol) -> dict[int, tuple[int, float]]:
+        """Per wanted island: its overlapping triangle pairs and their total area.
+
+        The islands are measured together, each only against itself (:func:`overlapping_pairs_within`:
+        the same pairs and areas as a call per island); the islands' triangles are consecutive, so an
+        island's pairs are one run of the result, summed as the island's own array would be.
+        """
+        ask = [k for k, w in enumerate(wanted) if w]
+        if not ask:
+            return {}
+        offsets = np.cumsum([0] + [len(arrays[k][0]) for k in ask])
+        UV = np.concatenate([arrays[k][2] for k in ask])
+        F = np.concatenate([arrays[k][1] + offsets[n] for n, k in enumerate(ask)])
+        group = np.concatenate([np.full(len(arrays[k][1]), n) for n, k in enumerate(ask)])
+        i, _j, area = overlapping_pairs_within(UV, F, group, rel_tol)
+        gi, n = group[i], np.arange(len(ask))
+        return {k: (int(hi - lo), float(area[lo:hi].sum()))
+                for k, lo, hi in zip(ask, np.searchsorted(gi, n, "left"), np.searchsorted(gi, n, "right"))}
+
+    @staticmethod
     def _cross_overlap(arrays, degenerate, wanted, rel_tol) -> list[tuple[int, float]]:
         """Per wanted island: how many other islands of the primitive it overlaps, and the area.
 
@@ -125,14 +184,19 @@ class Filter(Stage):
         need = np.concatenate([np.full(len(arrays[k][1]), bool(wanted[k])) for k in live])
         i, j, area = overlapping_pairs(UV, F, rel_tol, group=group, need=need)
         gi, gj = group[i], group[j]
-        # per island, the pairs it takes part in, in pair order (as a boolean mask would select them):
-        # one stable sort of both ends instead of a mask per island (quadratic with thousands of islands)
-        ends = np.concatenate([gi, gj])
-        order = np.argsort(ends, kind="stable")
-        ends, partner = ends[order], np.concatenate([gj, gi])[order]
-        pair = np.concatenate([np.arange(len(i)), np.arange(len(i))])[order]
-        live = np.asarray(live)
-        for k, lo, hi in zip(live, np.searchsorted(ends, live, "left"), np.searchsorted(ends, live, "right")):
-            if hi > lo and wanted[k]:
-                result[k] = (len(np.unique(partner[lo:hi])), float(area[np.sort(pair[lo:hi])].sum()))
+        # per island, the pairs it takes part in, in pair order (as a boolean mask would select them).
+        # Pairs come sorted by (i, j) and the islands' triangles are consecutive, in island order: the
+        # pairs whose first triangle is island k's are one run of gi, and those whose second one is
+        # (a stable sort by gj keeps them in pair order) all come before that run, their first triangle
+        # being in an earlier island.
+        by_j = np.argsort(gj.astype(np.uint16) if len(arrays) <= 1 << 16 else gj, kind="stable")
+        gj_sorted = gj[by_j]
+        ask = np.asarray([k for k in live if wanted[k]])
+        ranges = zip(ask, np.searchsorted(gi, ask, "left"), np.searchsorted(gi, ask, "right"),
+                     np.searchsorted(gj_sorted, ask, "left"), np.searchsorted(gj_sorted, ask, "right"))
+        for k, a0, a1, b0, b1 in ranges:
+            if a1 > a0 or b1 > b0:
+                as_j = by_j[b0:b1]
+                partner = np.concatenate([gi[as_j], gj[a0:a1]])
+                result[k] = (len(np.unique(partner)), float(area[np.concatenate([as_j, np.arange(a0, a1)])].sum()))
         return result
