@@ -16,7 +16,7 @@ import shapely
 from artuv_bench import overlap
 from artuv_bench.curate.filter import Filter, degenerate_reasons
 from artuv_bench.curate.split import island_arrays, island_row
-from artuv_bench.geometry import signed_areas_2d
+from artuv_bench.geometry import folded_faces, signed_areas_2d
 from artuv_bench.islands import Island
 from artuv_bench.overlap import overlapping_pairs, overlapping_pairs_within, separated
 from artuv_bench.shapes import grid
@@ -379,3 +379,112 @@ def test_filter_rows_come_in_primitive_order(cfg):
     ok = df[(df["status"] == "ok") & (df["island"] >= 0)]
     want = [i for _, g in ok.groupby(["object_id", "primitive"], sort=True) for i in g["island_id"]]
     assert got == want and len(got) == 7
+
+
+# ---------------------------------------------------------------- hand-built islands, known answers
+
+#: the triangle x, y >= 0, x + y <= 1 cut into four: 6 vertices, 4 faces, a disk
+HALF_P = np.array([[0, 0], [0.5, 0], [1, 0], [0, 0.5], [0.5, 0.5], [0, 1]], float)
+HALF_F = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5], [1, 4, 3]])
+
+
+def flat(P, F):
+    return Island(np.c_[P, np.zeros(len(P))] + [0, 0, 0], F, P, np.arange(len(F)))
+
+
+def reference_rows(islands, cfg):
+    """The stage's columns for one primitive, island by island as the stage was first written: the
+    checks in order, each kept island's own pairs and its pairs with every other non-degenerate
+    island by brute force (every pair of triangles, separating axes, shapely), no grid, no classes."""
+    c = cfg["filter"]
+    rows = [island_row("o", 0, "p", k, isl) for k, isl in enumerate(islands)]
+    arrays = [island_arrays(r) for r in rows]
+    deg = [plain_degenerate(*a) for a in arrays]
+    out = []
+    for k, (r, (V, F, UV), d) in enumerate(zip(rows, arrays, deg)):
+        n = len(V)
+        reason = ("degenerate" if d else "fragment" if n < c["min_vertices"] else "too_large"
+                  if n >= c["max_vertices"] else "non_manifold" if r["nonmanifold_edges"] else "not_disk"
+                  if (r["boundary_loops"], r["euler"]) != (1, 1) else "")
+        row = dict(reason=reason, n_folded=-1, overlap_pairs=-1, overlap_area=-1.0, cross_overlap_islands=-1,
+                   cross_overlap_area=-1.0)
+        if not reason:
+            own = brute_pairs(UV, F, c["overlap_rel_area"])
+            partners, area = set(), []
+            for m, (_V2, F2, UV2) in enumerate(arrays):
+                if m == k or deg[m]:
+                    continue
+                both = np.concatenate([UV, UV2])
+                pairs = brute_pairs(both, np.concatenate([F, F2 + len(UV)]), c["overlap_rel_area"],
+                                    group=np.r_[np.zeros(len(F), int), np.ones(len(F2), int)])
+                partners |= {m} if pairs else set()
+                area += [a for _, _, a in pairs]
+            folded = int(folded_faces(UV, F).sum())
+            row.update(n_folded=folded, overlap_pairs=len(own), overlap_area=float(sum(a for _, _, a in own)),
+                       cross_overlap_islands=len(partners), cross_overlap_area=float(sum(area)))
+            if folded or own:
+                row["reason"] = "uv_overlap"
+        out.append(row)
+    return out
+
+
+def test_hand_built_islands_known_answers(cfg):
+    """Disks whose boxes overlap but triangles do not, disks overlapping by a known area, a
+    fragment lying on a disk, an annulus, a closed surface, a fold: exact reasons and counts,
+    areas to rounding, and the same columns as the plain island-by-island reference."""
+    P, F = grid(4)
+    annulus = [f for f in F if not np.allclose(P[f].mean(0), [0.5, 0.5], atol=0.2)]
+    octa_V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    octa_F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    octa_UV = np.array([[1, 0.5], [0, 0.5], [0.5, 1], [0.5, 0], [0.5, 0.5], [0.52, 0.48]]) + [10, 0]
+    folded = HALF_P.copy()
+    folded[4] = [0.1, 0.1]  # the middle vertex pulled inside: the centre face turns over
+    islands = [
+        flat(HALF_P, HALF_F),                              # 0: x + y <= 1
+        flat([1.1, 1.1] - HALF_P, HALF_F),                 # 1: x + y >= 1.2 (boxes overlap 0's, triangles not)
+        flat([0.9, 0.9] - HALF_P + [0, 3], HALF_F),        # 2, 3: overlapping by 0.17 (above 0 and 1)
+        flat(HALF_P + [0, 3], HALF_F),
+        flat(np.array([[0.1, 0.1], [0.3, 0.1], [0.1, 0.3], [0.2, 0.2]]), np.array([[0, 1, 3], [0, 3, 2]])),  # 4
+        Island(np.c_[P, np.zeros(len(P))], np.array(annulus), P + [5, 0], np.arange(len(annulus))),  # 5
+        Island(octa_V, octa_F, octa_UV, np.arange(8)),     # 6: closed, no boundary
+        flat(folded + [20, 0], HALF_F),                    # 7
+    ]
+    got = {r["island"]: r for r in Filter().process(
+        {"split": pd.DataFrame([island_row("o", 0, "p", k, isl) for k, isl in enumerate(islands)])}, cfg).rows}
+    got = [got[k] for k in range(len(islands))]
+    assert [r["reason"] for r in got] == ["", "", "", "", "fragment", "not_disk", "not_disk", "uv_overlap"]
+    assert got[5]["error"] == "2 boundary loops, Euler characteristic 0"
+    assert got[6]["error"] == "0 boundary loops, Euler characteristic 2"
+    assert got[4]["error"] == "4 vertices < 5"
+    # 0 overlaps the fragment 4 lying on it (area 0.02: its two triangles, 0.01 each), not 1 (boxes overlap only)
+    assert (got[0]["cross_overlap_islands"], got[1]["cross_overlap_islands"]) == (1, 0)
+    assert got[0]["cross_overlap_area"] == pytest.approx(0.02, rel=1e-12) and got[1]["cross_overlap_area"] == 0.0
+    assert [got[k]["cross_overlap_islands"] for k in (2, 3)] == [1, 1]
+    assert got[2]["cross_overlap_area"] == pytest.approx(0.17, rel=1e-12)
+    assert got[3]["cross_overlap_area"] == got[2]["cross_overlap_area"]
+    assert all(got[k]["n_folded"] == 0 and got[k]["overlap_pairs"] == 0 for k in range(4))
+    assert got[7]["n_folded"] == 1 and got[7]["overlap_pairs"] > 0
+    assert [r["cross_overlap_islands"] for r in got[4:7]] == [-1, -1, -1]
+    ref = reference_rows(islands, cfg)
+    cols = list(ref[0])
+    assert [[r[c] for c in cols] for r in got] == [[r[c] for c in cols] for r in ref]
+
+
+@pytest.mark.parametrize("B, area", [
+    (TRI + [0.25, 0.25], 0.125),                               # overlapping: a right triangle of legs 1/2
+    (np.array([[1, 0], [0, 1], [1, 1]], float), None),         # touching along the hypotenuse
+    (np.array([[1, 0], [2, 0], [1, 1]], float), None),         # touching at a vertex
+    (np.array([[1, 1], [0.6, 1], [1, 0.6]], float), None),     # boxes overlap, triangles do not
+    (np.array([[3, 3], [4, 3], [3, 4]], float), None),         # far apart
+    (TRI * 0.5, 0.125),                                        # inside, sharing a corner
+])
+def test_triangle_pairs_known_answers(every_path, B, area):
+    UV = np.concatenate([TRI, B])
+    F = np.array([[0, 1, 2], [3, 4, 5]])
+    for kw in ({}, {"group": np.array([0, 1])}, {"group": np.array([0, 1]), "need": np.array([False, True])}):
+        i, j, a = every_path(UV, F, **kw)
+        if area is None:
+            assert len(i) == 0
+        else:
+            assert (i.tolist(), j.tolist()) == ([0], [1]) and a[0] == pytest.approx(area, rel=1e-12)
+    assert len(every_path(UV, F, group=np.array([0, 1]), need=np.array([False, False]))[0]) == 0
