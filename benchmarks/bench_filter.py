@@ -2,17 +2,20 @@
 code as it was at a git revision against the code as it is, on the same split tables, in one run.
 
     python benchmarks/bench_filter.py [--data DIR] [--corpus realistic|base-meshes|DIR] [--limit N]
-                                      [--ref REV] [--repeats R] [--jobs J] [--keep DIR]
+                                      [--split RUN] [--ref REV] [--repeats R] [--jobs J] [--keep DIR]
+                                      [--write docs/performance.md]
 
 Runs the ingest and split stages once (the current code, ``--jobs`` worker processes) on the corpus
-(the first N model files with ``--limit``), then times ``Filter.process`` shard by shard in two
-fresh processes: one importing the package as it is at ``--ref`` (extracted with ``git archive``;
-default: ``HEAD`` while the filter or overlap code has uncommitted changes, else the parent of the
-last commit that changed them), one importing it as it is here; ``R`` rounds, alternating, so both
-see the same machine load.  Prints CPU seconds (``time.process_time`` around each shard's
-``process``), islands per second and the ratio, and checks that every filter part written by the
-two is identical byte for byte (sha256).  Without git, or with ``--ref none``, it times the current
-code alone.  Not a test: it takes minutes, and its absolute numbers depend on the machine and its load.
+(the first N model files with ``--limit``; or takes the split tables of a curation folder ``RUN``
+with ``--split``), then times ``Filter.process`` shard by shard in two fresh processes: one
+importing the package as it is at ``--ref`` (extracted with ``git archive``; default: ``BASELINE``,
+the last commit before the filter speed-up of issue 15), one importing it as it is here; ``R``
+rounds, alternating, so both see the same machine load.  Prints CPU seconds (``time.process_time``
+around each shard's ``process``), islands per second and the ratio, and checks that every filter part
+written by the two is identical byte for byte (sha256); with ``--write``, publishes that as the
+``filter`` section of docs/performance.md (only when identical).  With ``--ref none`` it times the
+current code alone.  Not a test: it takes minutes, and its absolute numbers depend on the machine and
+its load.
 """
 from __future__ import annotations
 
@@ -28,7 +31,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-FILTER_CODE = ("artuv_bench/curate/filter.py", "artuv_bench/overlap.py")
+#: the filter and overlap code before the speed-up (issue 15): the default reference
+BASELINE = "da4f01a"
 
 
 # ---------------------------------------------------------------- the timed worker (either code)
@@ -98,15 +102,6 @@ def prepare(source: Path, out: Path, jobs: int) -> int:
 
 # ---------------------------------------------------------------- the reference code
 
-def default_ref() -> str:
-    dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", *FILTER_CODE], cwd=ROOT).returncode != 0
-    if dirty:
-        return "HEAD"
-    last = subprocess.run(["git", "log", "-n", "1", "--format=%H", "--", *FILTER_CODE], cwd=ROOT,
-                          capture_output=True, text=True, check=True).stdout.strip()
-    return f"{last}~1"
-
-
 def extract(ref: str, dest: Path) -> str:
     """The package as it is at ``ref``, under ``dest``; returns the commit."""
     commit = subprocess.run(["git", "rev-parse", "--verify", f"{ref}^{{commit}}"], cwd=ROOT, capture_output=True,
@@ -144,42 +139,47 @@ def main() -> int:
     ap.add_argument("--data", default=os.environ.get("ARTUV_BENCH_DATA", str(ROOT.parent / "shared" / "data")))
     ap.add_argument("--corpus", default="realistic", help="realistic, base-meshes (under DATA/artist) or a folder")
     ap.add_argument("--limit", type=int, default=0, help="only the first N model files (0: all)")
-    ap.add_argument("--ref", default="", help="git revision of the reference code ('none': time this code alone)")
+    ap.add_argument("--split", default="", help="a curation folder whose split tables to filter (no ingest + split)")
+    ap.add_argument("--ref", default=BASELINE, help="git revision of the reference code ('none': time this code alone)")
     ap.add_argument("--repeats", type=int, default=1, help="rounds of (reference, current)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for ingest + split (not for the filter)")
     ap.add_argument("--keep", default="", help="keep the split and filter tables in this folder")
+    ap.add_argument("--write", default=None, help="rewrite this file's 'filter' section (docs/performance.md)")
     args = ap.parse_args()
 
     sys.path.insert(0, str(ROOT))
-    source = Path(args.corpus)
-    if not source.is_dir():
-        source = Path(args.data) / "artist" / args.corpus
-    if not source.is_dir():
-        raise SystemExit(f"no corpus folder {source}")
+    from artuv_bench.perfdoc import publish
+
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-filter-"))
     if args.keep:
         shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True, exist_ok=True)
     try:
-        src = subset(source, args.limit, tmp) if args.limit else source
-        t0 = time.perf_counter()
-        n_shards = prepare(src, tmp / "run", args.jobs)
-        print(f"corpus {source}{f' (first {args.limit} model files)' if args.limit else ''}: {n_shards} shards, "
-              f"ingest + split in {time.perf_counter() - t0:.0f} s wall ({args.jobs} jobs)", flush=True)
-        split = tmp / "run" / "split"
+        if args.split:
+            split = Path(args.split) / "split"
+            n_shards = len(list(split.glob("part-*.parquet")))
+            if not n_shards:
+                raise SystemExit(f"no split tables in {split}")
+            what = f"the split tables of {args.split}: {n_shards} shards"
+        else:
+            source = Path(args.corpus)
+            if not source.is_dir():
+                source = Path(args.data) / "artist" / args.corpus
+            if not source.is_dir():
+                raise SystemExit(f"no corpus folder {source}")
+            src = subset(source, args.limit, tmp) if args.limit else source
+            t0 = time.perf_counter()
+            n_shards = prepare(src, tmp / "run", args.jobs)
+            what = f"corpus {source}{f' (first {args.limit} model files)' if args.limit else ''}: {n_shards} shards"
+            print(f"{what}, ingest + split in {time.perf_counter() - t0:.0f} s wall ({args.jobs} jobs)", flush=True)
+            split = tmp / "run" / "split"
 
-        ref = args.ref
-        if not ref:
-            try:
-                ref = default_ref()
-            except (OSError, subprocess.CalledProcessError):
-                ref = "none"
         old = None
-        if ref != "none":
+        if args.ref != "none":
             try:
-                commit = extract(ref, tmp / "reference")
+                commit = extract(args.ref, tmp / "reference")
                 old = tmp / "reference"
-                print(f"reference: {ref} = {commit[:12]} (git archive); current: {ROOT} (working tree)")
+                print(f"reference: {args.ref} = {commit[:12]} (git archive); current: {ROOT} (working tree)")
             except (OSError, subprocess.CalledProcessError) as exc:
                 print(f"no reference code ({exc}): timing the current code alone")
 
@@ -191,34 +191,37 @@ def main() -> int:
             print(f"round {r + 1}/{args.repeats} done", flush=True)
 
         islands = runs["current"][0]["rows"]
-        print(f"\nfilter stage, {islands} islands in {n_shards} shards, one process each "
-              f"(CPU s: time.process_time around Filter.process, summed over the shards)")
-        print(f"{'round':>5} {'reference CPU s':>16} {'current CPU s':>14} {'ratio':>7} "
-              f"{'reference isl/s':>16} {'current isl/s':>14}")
+        lines = [f"Filter stage on {what}, {islands} islands; `Filter.process` shard by shard in one process "
+                 f"per code, CPU seconds (`time.process_time`) summed over the shards, the reference code "
+                 f"(`{args.ref}`) and this code alternating round by round.", "",
+                 "| round | reference CPU s | current CPU s | ratio | reference islands/s | current islands/s |",
+                 "|---:|---:|---:|---:|---:|---:|"]
         ratios = []
         for r in range(args.repeats):
             new = sum(runs["current"][r]["cpu"])
             if old is None:
-                print(f"{r + 1:>5} {'':>16} {new:>14.2f} {'':>7} {'':>16} {islands / new:>14.0f}")
+                lines.append(f"| {r + 1} | | {new:.2f} | | | {islands / new:.0f} |")
                 continue
             ref_s = sum(runs["reference"][r]["cpu"])
             ratios.append(ref_s / new)
-            print(f"{r + 1:>5} {ref_s:>16.2f} {new:>14.2f} {ref_s / new:>7.1f} {islands / ref_s:>16.0f} "
-                  f"{islands / new:>14.0f}")
-        if old is None:
-            return 0
-        print(f"speed-up (reference CPU / current CPU): median {statistics.median(ratios):.1f}x over "
-              f"{len(ratios)} round(s)")
-        first_ref, first_new = runs["reference"][0]["cpu"], runs["current"][0]["cpu"]
-        worst = sorted(range(n_shards), key=lambda i: -first_ref[i])[:3]
-        print("slowest shards of the reference (round 1): " + ", ".join(
-            f"part {i}: {first_ref[i]:.1f} s -> {first_new[i]:.2f} s" for i in worst))
-
-        want = digests(tmp / "filter-reference-0")
-        same = all(digests(tmp / f"filter-{who}-{r}") == want
-                   for who in ("reference", "current") for r in range(args.repeats))
-        print(f"filter tables: {len(want)} parts, "
-              f"{'identical byte for byte (sha256)' if same else 'DIFFERENT'} across both codes and all rounds")
+            lines.append(f"| {r + 1} | {ref_s:.2f} | {new:.2f} | {ref_s / new:.1f} | {islands / ref_s:.0f} | "
+                         f"{islands / new:.0f} |")
+        same = True
+        if old is not None:
+            first_ref, first_new = runs["reference"][0]["cpu"], runs["current"][0]["cpu"]
+            worst = sorted(range(n_shards), key=lambda i: -first_ref[i])[:3]
+            want = digests(tmp / "filter-reference-0")
+            same = all(digests(tmp / f"filter-{who}-{r}") == want
+                       for who in ("reference", "current") for r in range(args.repeats))
+            lines += ["", f"Speed-up (reference CPU / current CPU): median {statistics.median(ratios):.1f}x over "
+                          f"{len(ratios)} round(s). Slowest shards of the reference (round 1): " + ", ".join(
+                              f"part {i}: {first_ref[i]:.1f} s -> {first_new[i]:.2f} s" for i in worst) + ".",
+                      f"Filter tables: {len(want)} parts, "
+                      f"{'identical byte for byte (sha256)' if same else 'DIFFERENT'} across both codes and "
+                      f"all rounds."]
+        cmd = "python benchmarks/bench_filter.py " + " ".join(sys.argv[1:])
+        publish(args.write if same else None, "filter", "Filter stage (degenerate, fragment, disk, overlap checks)",
+                "\n".join(lines), f"`{cmd.strip()}`")
         return 0 if same else 1
     finally:
         if not args.keep:
