@@ -49,7 +49,11 @@ def orientation(UV: np.ndarray, F: np.ndarray) -> int:
     return int(np.sign(signed_areas_2d(UV, F).sum()))
 
 
-def folded_faces(UV: np.ndarray, F: np.ndarray, rel_eps: float = 1e-9) -> np.ndarray:
+#: faces with |UV area| below this share of the mean face area are not counted as folded
+FOLD_REL_EPS = 1e-9
+
+
+def folded_faces(UV: np.ndarray, F: np.ndarray, rel_eps: float = FOLD_REL_EPS) -> np.ndarray:
     """``(m,) bool``: faces whose UV winding is opposite to the chart's dominant winding.
 
     A mirrored chart (all faces clockwise) has no folds; a fold is a minority of

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from ..geometry import folded_faces
+from ..geometry import FOLD_REL_EPS, signed_areas_2d
 from ..overlap import overlapping_pairs, overlapping_pairs_within
 from .base import STATUS_FIELDS, Stage, StageResult, status
 from .split import island_arrays
@@ -31,39 +31,74 @@ def degenerate_reason(V, F, UV) -> str:
     return degenerate_reasons([(V, F, UV)])[0]
 
 
+def run_sums(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """``(k,) float64``: the sums of the consecutive runs of ``values (N,) or (N, c)`` of ``lengths (k,)``
+    rows, each equal bit for bit to ``values[lo:hi].sum()`` (numpy's pairwise summation over the run's
+    elements): the runs of one length are summed together as the rows of one matrix."""
+    lengths = np.asarray(lengths, dtype=np.int64)
+    starts = np.cumsum(lengths) - lengths
+    width = int(np.prod(values.shape[1:], dtype=np.int64))
+    out = np.zeros(len(lengths))
+    order = np.argsort(lengths, kind="stable")
+    sizes = lengths[order]
+    cuts = np.flatnonzero(np.diff(sizes)) + 1
+    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(sizes)]):
+        n = int(sizes[lo])
+        if n == 0:
+            continue
+        runs = order[lo:hi]
+        rows = values[starts[runs][:, None] + np.arange(n)]
+        out[runs] = rows.reshape(len(runs), n * width).sum(axis=1)
+    return out
+
+
+def _concatenated(arrays):
+    """The islands ``(V, F, UV)`` one after the other: ``V, FV, UV, FUV`` (the faces into the joined
+    ``V`` and into the joined ``UV``) and the islands' vertex, UV and face counts."""
+    V = [np.asarray(a[0], dtype=np.float64).reshape(-1, 3) for a in arrays]
+    UV = [np.asarray(a[2], dtype=np.float64).reshape(-1, 2) for a in arrays]
+    F = np.concatenate([np.asarray(a[1], dtype=np.int64).reshape(-1, 3) for a in arrays])
+    nv, nuv, nf = (np.array([len(x) for x in xs], dtype=np.int64) for xs in (V, UV, [a[1] for a in arrays]))
+    FV = F + np.repeat(np.cumsum(nv) - nv, nf)[:, None]
+    FUV = F + np.repeat(np.cumsum(nuv) - nuv, nf)[:, None]
+    return np.concatenate(V), FV, np.concatenate(UV), FUV, nv, nuv, nf
+
+
 def degenerate_reasons(arrays) -> list[str]:
-    """:func:`degenerate_reason` of each ``(V, F, UV)`` island, the per-face terms computed for all at once
-    (each island's sums are over its own faces' run, in its own order: the same sums)."""
+    """:func:`degenerate_reason` of each ``(V, F, UV)`` island, the per-face terms computed for all at once and summed per island as its own arrays would be
+    (:func:`run_sums`): the same sums, the same comparisons."""
     if not arrays:
         return []
-    V = [np.asarray(a[0]).reshape(-1, 3) for a in arrays]
-    UV = [np.asarray(a[2]).reshape(-1, 2) for a in arrays]
-    nv, nuv = np.cumsum([0] + [len(x) for x in V]), np.cumsum([0] + [len(x) for x in UV])
-    nf = np.cumsum([0] + [len(a[1]) for a in arrays])
-    F = [np.asarray(a[1], dtype=np.int64).reshape(-1, 3) for a in arrays]
-    FV = np.concatenate([f + nv[k] for k, f in enumerate(F)])
-    FUV = np.concatenate([f + nuv[k] for k, f in enumerate(F)])
-    V, UV = np.concatenate(V), np.concatenate(UV)
-    bad_v = np.r_[0, np.cumsum(~np.isfinite(V).all(axis=1))]
-    bad_uv = np.r_[0, np.cumsum(~np.isfinite(UV).all(axis=1))]
+    V, FV, UV, FUV, nv, nuv, nf = _concatenated(arrays)
+    bad = (run_sums((~np.isfinite(V).all(axis=1)).astype(np.float64), nv) > 0) | \
+        (run_sums((~np.isfinite(UV).all(axis=1)).astype(np.float64), nuv) > 0)
     with np.errstate(invalid="ignore", over="ignore"):  # islands with non-finite values are decided first
         e = V[FV[:, [1, 2, 0]]] - V[FV]
-        edge = np.linalg.norm(e, axis=2)
-        cross = np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1)
+        scale = run_sums(np.linalg.norm(e, axis=2), nf) ** 2
+        a3 = 0.5 * run_sums(np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1), nf)
         d = UV[FUV[:, [1, 2]]] - UV[FUV[:, [0, 0]]]
-        uv = np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0])
-    out = []
-    for k in range(len(arrays)):
-        lo, hi = nf[k], nf[k + 1]
-        if bad_v[nv[k + 1]] > bad_v[nv[k]] or bad_uv[nuv[k + 1]] > bad_uv[nuv[k]]:
-            out.append("non-finite position or UV")
-        elif 0.5 * cross[lo:hi].sum() <= REL_3D_AREA_EPS * max(float(edge[lo:hi].sum()) ** 2, 1e-300):
-            out.append("zero 3D area")
-        elif 0.5 * uv[lo:hi].sum() <= UV_AREA_EPS:
-            out.append("zero UV area")
-        else:
-            out.append("")
-    return out
+        auv = 0.5 * run_sums(np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]), nf)
+        zero_3d = a3 <= REL_3D_AREA_EPS * np.maximum(scale, 1e-300)
+        zero_uv = auv <= UV_AREA_EPS
+    return np.select([bad, zero_3d, zero_uv], ["non-finite position or UV", "zero 3D area", "zero UV area"],
+                     "").tolist()
+
+
+def folded_counts(arrays) -> list[int]:
+    """``folded_faces(UV, F).sum()`` of each ``(V, F, UV)`` island, for all at once (the per-island sums
+    by :func:`run_sums`: the same thresholds)."""
+    if not arrays:
+        return []
+    _V, _FV, UV, FUV, _nv, _nuv, nf = _concatenated(arrays)
+    s = signed_areas_2d(UV, FUV)
+    total = run_sums(np.abs(s), nf)
+    sign = np.sign(run_sums(s, nf))
+    sign[sign == 0] = 1.0
+    with np.errstate(invalid="ignore"):
+        folded = (s * np.repeat(sign, nf) < 0) & (np.abs(s) > np.repeat(FOLD_REL_EPS * total / np.maximum(nf, 1), nf))
+    counts = run_sums(folded.astype(np.float64), nf).astype(np.int64)
+    counts[total == 0] = 0
+    return counts.tolist()
 
 
 class Filter(Stage):
@@ -94,9 +129,18 @@ class Filter(Stage):
             order = np.flatnonzero(code >= 0)  # rows of no group (null keys) are in none
             order = order[np.argsort(code[order], kind="stable")]
             records = df.iloc[order][list(self._COLUMNS)].to_dict("records")
+            # the per-island checks, for the whole shard at once
+            arrays = [island_arrays(r) for r in records]
+            degenerate = degenerate_reasons(arrays)
+            checks = [self._shape_reason(r, len(a[0]), d, c) for r, a, d in zip(records, arrays, degenerate)]
+            ask = [k for k, (reason, _) in enumerate(checks) if not reason]
+            folded = [-1] * len(records)
+            for k, n in zip(ask, folded_counts([arrays[k] for k in ask])):
+                folded[k] = n
             cuts = np.flatnonzero(np.diff(code[order])) + 1
             for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(order)]):
-                rows.extend(self._primitive(records[lo:hi], c))
+                rows.extend(self._primitive(records[lo:hi], arrays[lo:hi], degenerate[lo:hi], checks[lo:hi],
+                                            folded[lo:hi], c))
         if c["drop_overlapping_objects"]:
             overlapping = {r["object_id"] for r in rows if r["cross_overlap_islands"] > 0}
             for r in rows:
@@ -104,25 +148,24 @@ class Filter(Stage):
                     r.update(status("object_overlap", "islands of this object overlap each other in UV"))
         return StageResult(rows)
 
-    def _primitive(self, islands: list[dict], c: dict) -> list[dict]:
-        arrays = [island_arrays(r) for r in islands]
-        degenerate = degenerate_reasons(arrays)
-        checks = [self._shape_reason(r, len(V), deg, c) for r, (V, _F, _UV), deg in zip(islands, arrays, degenerate)]
+    def _primitive(self, islands: list[dict], arrays: list, degenerate: list[str], checks: list[tuple[str, str]],
+                   folded: list[int], c: dict) -> list[dict]:
+        """The rows of one primitive's islands, from their arrays, per-island checks and folded-face
+        counts (those of the islands that passed the checks): the overlap measured here."""
         wanted = [not reason for reason, _ in checks]
         cross = self._cross_overlap(arrays, degenerate, wanted, c["overlap_rel_area"])
         own = self._own_overlap(arrays, wanted, c["overlap_rel_area"])
         out = []
         for n, r in enumerate(islands):
-            (_V, F, UV), (reason, detail), (n_other, a_other) = arrays[n], checks[n], cross[n]
+            (reason, detail), (n_other, a_other) = checks[n], cross[n]
             row = {k: r[k] for k in ("island_id", "object_id", "primitive", "island", "n_vertices")}
             row.update(n_folded=-1, overlap_pairs=-1, overlap_area=-1.0,
                        cross_overlap_islands=n_other, cross_overlap_area=a_other)
             if not reason:
-                folded = int(folded_faces(UV, F).sum())
                 n_pairs, area = own[n]
-                row.update(n_folded=folded, overlap_pairs=n_pairs, overlap_area=area)
-                if folded or n_pairs:
-                    reason, detail = "uv_overlap", f"{folded} folded faces, {n_pairs} overlapping triangle pairs"
+                row.update(n_folded=folded[n], overlap_pairs=n_pairs, overlap_area=area)
+                if folded[n] or n_pairs:
+                    reason, detail = "uv_overlap", f"{folded[n]} folded faces, {n_pairs} overlapping triangle pairs"
                 elif c["drop_cross_island_overlap"] and n_other:
                     reason, detail = "overlaps_other_island", f"overlaps {n_other} other islands"
             row.update(status(reason, detail))
