@@ -14,7 +14,7 @@ import pytest
 import shapely
 
 from artuv_bench import overlap
-from artuv_bench.curate.filter import Filter, degenerate_reasons
+from artuv_bench.curate.filter import Filter, degenerate_reasons, folded_counts, run_sums
 from artuv_bench.curate.split import island_arrays, island_row
 from artuv_bench.geometry import folded_faces, signed_areas_2d
 from artuv_bench.islands import Island
@@ -294,6 +294,36 @@ def test_degenerate_reasons_match_the_per_island_checks():
     arrays = [(i.V, i.F, i.UV) for i in islands]
     assert degenerate_reasons(arrays) == [plain_degenerate(*a) for a in arrays]
     assert degenerate_reasons(arrays)[:4] == ["", "zero UV area", "non-finite position or UV", "zero 3D area"]
+
+
+def test_run_sums_are_numpy_sums_bit_for_bit():
+    """Runs of every length up to past numpy's pairwise blocks (8, 128), values spanning magnitudes
+    (so that the order of the additions shows in the last bits), rows of 1 and of 3 columns."""
+    rng = np.random.default_rng(0)
+    lengths = np.r_[rng.integers(0, 40, 300), [0, 1, 7, 8, 9, 127, 128, 129, 255, 256, 257, 1000, 4099]]
+    rng.shuffle(lengths)
+    for shape in ((int(lengths.sum()),), (int(lengths.sum()), 3)):
+        x = rng.random(shape) * 10.0 ** rng.integers(-9, 9, size=shape)
+        got = run_sums(x, lengths)
+        ends = np.cumsum(lengths)
+        want = np.array([x[e - n:e].sum() for e, n in zip(ends, lengths)])
+        assert got.tobytes() == want.tobytes()
+        assert got.tobytes() != np.add.reduceat(x.reshape(len(x), -1).sum(axis=1), np.r_[0, ends[:-1]]).tobytes()
+
+
+def test_folded_counts_match_folded_faces():
+    rng = np.random.default_rng(1)
+    arrays = []
+    for k in range(40):
+        P, F = grid(int(rng.integers(1, 6)), int(rng.integers(1, 4)))
+        P = P + rng.normal(scale=rng.choice([0.0, 0.1, 0.3]), size=P.shape)
+        if k % 5 == 0:
+            P = P * [-1, 1]  # mirrored: not folded
+        if k % 7 == 0:
+            P = np.zeros_like(P)  # no area: none folded
+        arrays.append((np.c_[P, np.zeros(len(P))], F, P))
+    want = [int(folded_faces(UV, F).sum()) for _V, F, UV in arrays]
+    assert folded_counts(arrays) == want and sum(want) > 5
 
 
 def plain_primitive(islands, cfg):
