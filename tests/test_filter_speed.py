@@ -518,3 +518,21 @@ def test_triangle_pairs_known_answers(every_path, B, area):
         else:
             assert (i.tolist(), j.tolist()) == ([0], [1]) and a[0] == pytest.approx(area, rel=1e-12)
     assert len(every_path(UV, F, group=np.array([0, 1]), need=np.array([False, False]))[0]) == 0
+
+
+def test_malformed_island_arrays_get_a_reason(cfg):
+    """Split rows no split stage writes (a face index outside the island, fewer UVs than vertices,
+    lists that are not rows) are degenerate with their reason, next to a normal island; no crash."""
+    P, F = grid(2)
+    good = island_row("o", 0, "p", 0, flat(P, F))
+    outside = {**island_row("o", 0, "p", 1, flat(P + 3, F)), "faces": np.r_[F.reshape(-1)[:-1], 99]}
+    negative = {**island_row("o", 0, "p", 2, flat(P + 6, F)), "faces": np.r_[-1, F.reshape(-1)[1:]]}
+    short_uv = {**island_row("o", 0, "p", 3, flat(P + 9, F)), "uv": (P + 9)[:-1].reshape(-1)}
+    ragged = {**island_row("o", 0, "p", 4, flat(P + 12, F)), "vertices": np.zeros(7)}
+    got = {r["island"]: r for r in Filter().process(
+        {"split": pd.DataFrame([good, outside, negative, short_uv, ragged])}, cfg).rows}
+    assert got[0]["status"] == "ok" and got[0]["cross_overlap_islands"] == 0
+    assert [(got[k]["reason"], got[k]["error"]) for k in range(1, 5)] == [
+        ("degenerate", "face index outside the vertices"), ("degenerate", "face index outside the vertices"),
+        ("degenerate", "not as many UVs as vertices"),
+        ("degenerate", "island arrays not in rows of 3 (vertices, faces) and 2 (UVs)")]

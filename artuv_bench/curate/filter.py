@@ -64,11 +64,35 @@ def _concatenated(arrays):
     return np.concatenate(V), FV, np.concatenate(UV), FUV, nv, nuv, nf
 
 
-def degenerate_reasons(arrays) -> list[str]:
-    """:func:`degenerate_reason` of each ``(V, F, UV)`` island, the per-face terms computed for all at once and summed per island as its own arrays would be
-    (:func:`run_sums`): the same sums, the same comparisons."""
+#: the degenerate reason of an island whose lists are not rows of 3 (vertices, faces) and 2 (UVs)
+UNREADABLE = "island arrays not in rows of 3 (vertices, faces) and 2 (UVs)"
+_EMPTY = (np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros((0, 2)))
+
+
+def malformed_reasons(arrays) -> list[str]:
+    """Per ``(V, F, UV)`` island, why its arrays do not make a mesh (``""`` when they do): not as many
+    UVs as vertices, or a face index outside its vertices (a split table written by something else)."""
     if not arrays:
         return []
+    nv = np.array([len(a[0]) for a in arrays], dtype=np.int64)
+    nf = np.array([len(a[1]) for a in arrays], dtype=np.int64)
+    F = np.concatenate([np.asarray(a[1], dtype=np.int64).reshape(-1, 3) for a in arrays])
+    outside = ((F < 0) | (F >= np.repeat(nv, nf)[:, None])).any(axis=1)
+    outside = np.bincount(np.repeat(np.arange(len(arrays)), nf), weights=outside, minlength=len(arrays)) > 0
+    uneven = np.array([len(a[2]) for a in arrays], dtype=np.int64) != nv
+    return np.select([uneven, outside], ["not as many UVs as vertices", "face index outside the vertices"],
+                     "").tolist()
+
+
+def degenerate_reasons(arrays) -> list[str]:
+    """:func:`degenerate_reason` of each ``(V, F, UV)`` island, the per-face terms computed for all at
+    once and summed per island as its own arrays would be (:func:`run_sums`): the same sums, the same
+    comparisons.  Islands whose arrays are malformed (:func:`malformed_reasons`) are not measured: that
+    is their reason."""
+    if not arrays:
+        return []
+    bad_arrays = malformed_reasons(arrays)
+    arrays = [_EMPTY if b else a for a, b in zip(arrays, bad_arrays)]
     V, FV, UV, FUV, nv, nuv, nf = _concatenated(arrays)
     bad = (run_sums((~np.isfinite(V).all(axis=1)).astype(np.float64), nv) > 0) | \
         (run_sums((~np.isfinite(UV).all(axis=1)).astype(np.float64), nuv) > 0)
@@ -80,8 +104,8 @@ def degenerate_reasons(arrays) -> list[str]:
         auv = 0.5 * run_sums(np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]), nf)
         zero_3d = a3 <= REL_3D_AREA_EPS * np.maximum(scale, 1e-300)
         zero_uv = auv <= UV_AREA_EPS
-    return np.select([bad, zero_3d, zero_uv], ["non-finite position or UV", "zero 3D area", "zero UV area"],
-                     "").tolist()
+    reasons = np.select([bad, zero_3d, zero_uv], ["non-finite position or UV", "zero 3D area", "zero UV area"], "")
+    return [b or r for b, r in zip(bad_arrays, reasons.tolist())]
 
 
 def folded_counts(arrays) -> list[int]:
@@ -130,8 +154,10 @@ class Filter(Stage):
             order = order[np.argsort(code[order], kind="stable")]
             records = df.iloc[order][list(self._COLUMNS)].to_dict("records")
             # the per-island checks, for the whole shard at once
-            arrays = [island_arrays(r) for r in records]
-            degenerate = degenerate_reasons(arrays)
+            arrays = [self._arrays(r) for r in records]
+            unreadable = [a is None for a in arrays]
+            arrays = [_EMPTY if a is None else a for a in arrays]
+            degenerate = [UNREADABLE if u else d for u, d in zip(unreadable, degenerate_reasons(arrays))]
             checks = [self._shape_reason(r, len(a[0]), d, c) for r, a, d in zip(records, arrays, degenerate)]
             ask = [k for k, (reason, _) in enumerate(checks) if not reason]
             folded = [-1] * len(records)
@@ -171,6 +197,14 @@ class Filter(Stage):
             row.update(status(reason, detail))
             out.append(row)
         return out
+
+    @staticmethod
+    def _arrays(r: dict):
+        """The island's ``(V, F, UV)``, None if its lists do not make rows (:data:`UNREADABLE`)."""
+        try:
+            return island_arrays(r)
+        except (ValueError, TypeError):
+            return None
 
     @staticmethod
     def _shape_reason(r: dict, n: int, deg: str, c: dict) -> tuple[str, str]:
