@@ -1,6 +1,6 @@
 """Stage 3: keep islands that are usable disks; every dropped island keeps its reason.
 
-Checks, first failing one named: ``degenerate`` (NaN/Inf, zero 3D or UV area),
+Checks, first failing one named: ``degenerate`` (arrays that make no mesh, NaN/Inf, zero 3D or UV area),
 ``fragment`` (fewer than ``min_vertices``), ``too_large`` (``max_vertices`` or
 more), ``non_manifold`` (an edge in three or more faces), ``not_disk`` (no
 boundary, several boundary loops, or a handle), ``uv_overlap`` (folded triangles
@@ -12,6 +12,10 @@ maps"), every island of an object in which any two islands overlap gets
 other islands is always measured for the islands that pass the per-island checks (within
 the same primitive, i.e. the same material: islands of different materials sample different
 textures); islands dropped before that get ``-1``.
+
+The per-island checks run for the whole shard at once (each island's sums as its own arrays would
+give them, :func:`run_sums`), the overlap tests for a primitive's islands at once
+(:mod:`artuv_bench.overlap`); the rows are those of a check per island, bit for bit.
 """
 from __future__ import annotations
 
