@@ -16,6 +16,7 @@ because the new bytes go to a temp file beside it that is renamed only when comp
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -55,14 +56,20 @@ def _file_stamp(data: bytes) -> dict:
     return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
 
-def _atomic_write(path: Path, data: bytes) -> dict:
-    """Write ``data`` to ``path`` through a temp file beside it (fsync, rename); returns its stamp."""
+@contextlib.contextmanager
+def atomic_file(path: Path):
+    """A binary file whose bytes appear at ``path`` only if the block ends without an error.
+
+    They go to a temp file beside ``path`` that is fsynced and renamed over it; until then
+    ``path`` is untouched, and on an error the temp file is removed.  Write failures become
+    :class:`StoreError` (:func:`describe_os_error`).
+    """
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with open(fd, "wb") as fh:
-            fh.write(data)
+            yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -72,6 +79,12 @@ def _atomic_write(path: Path, data: bytes) -> dict:
     finally:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
+
+
+def _atomic_write(path: Path, data: bytes) -> dict:
+    """Write ``data`` to ``path`` through a temp file beside it (fsync, rename); returns its stamp."""
+    with atomic_file(path) as fh:
+        fh.write(data)
     return _file_stamp(data)
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
@@ -25,6 +26,14 @@ class StageResult:
     extra: dict[str, tuple[pa.Schema, list[dict]]] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Shard:
+    """The shard a stage is run on by the runner: the run folder, the shard's number and its part's fingerprint."""
+    out: Path
+    index: int
+    fingerprint: str
+
+
 class Stage:
     """A typed step from a shard of earlier tables to a shard of its own table.
 
@@ -42,6 +51,14 @@ class Stage:
 
     def process(self, inputs: dict[str, pd.DataFrame], cfg: dict) -> StageResult:
         raise NotImplementedError
+
+    def process_shard(self, inputs: dict[str, pd.DataFrame], cfg: dict, shard: Shard) -> StageResult:
+        """What the runner calls: :meth:`process`, unless the stage uses files of the run folder besides
+        its input parts (ingest and split share a parse: :mod:`.parsed`).  Its rows must not depend on them."""
+        return self.process(inputs, cfg)
+
+    def shard_done(self, shard: Shard) -> None:
+        """Called by the runner once the shard's part and marker are written."""
 
 
 def status(reason: str = "", error: str = "", dropped: bool = True) -> dict:

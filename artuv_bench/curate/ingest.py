@@ -3,7 +3,8 @@
 Every record gets a row, also the files no loader reads (a folder source lists every file):
 ``companion_file`` for a file a model of the folder refers to (a glTF's ``.bin``, an OBJ's
 ``.mtl``, a texture), ``unsupported_format`` for the rest; both are dropped, with their hash.
-The time inside Blender's importer for the formats read through it
+Run by the runner, it also leaves the primitives of the objects it passes for split, so no file
+is parsed twice (:mod:`.parsed`).  The time inside Blender's importer for the formats read through it
 (:mod:`artuv_bench.blender_import`) is in the timing sidecar (``ingest/_timings/``,
 ``call_seconds``; none for the others), not in the table, so tables stay byte-identical
 across runs.
@@ -18,7 +19,8 @@ import pyarrow as pa
 from ..loaders import FORMATS, load_object
 from ..mesh import MeshError
 from ..store import sha256_file  # noqa: F401  (also imported from here)
-from .base import STATUS_FIELDS, Stage, StageResult, status
+from . import parsed
+from .base import STATUS_FIELDS, Shard, Stage, StageResult, status
 
 SOURCE_SCHEMA = pa.schema([
     ("object_id", pa.string()), ("source", pa.string()), ("path", pa.string()), ("format", pa.string()),
@@ -58,6 +60,13 @@ class Ingest(Stage):
     ])
 
     def process(self, inputs, cfg):
+        return self._ingest(inputs, cfg, None)
+
+    def process_shard(self, inputs, cfg, shard: Shard):
+        with parsed.Writer(parsed.cache_path(shard.out, shard.index), shard.fingerprint) as cache:
+            return self._ingest(inputs, cfg, cache)
+
+    def _ingest(self, inputs, cfg, cache: parsed.Writer | None) -> StageResult:
         c = cfg["ingest"]
         rows, timings = [], []
         loadable = set(FORMATS.values())
@@ -72,6 +81,7 @@ class Ingest(Stage):
             try:
                 if not rec["path"]:
                     raise MeshError("missing_file", "the source could not resolve this object to a local file")
+                stamp = parsed.file_stamp(rec["path"]) if cache is not None else None
                 try:
                     row["sha256"] = sha256_file(rec["path"])
                 except OSError as exc:
@@ -102,4 +112,6 @@ class Ingest(Stage):
                                 "call_seconds": float(max(p.info["import_seconds"] for p in prims
                                                           if "import_seconds" in p.info))})
             row.update(status("" if uv_prims else "no_uv", "" if uv_prims else "no primitive has texture coordinates"))
+            if uv_prims and cache is not None:  # an ok row: split cuts it
+                cache.add(rec["object_id"], rec["path"], row["sha256"], stamp, prims)
         return StageResult(rows, timings)

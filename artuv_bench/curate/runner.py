@@ -31,7 +31,8 @@ from ..execution import check_engine, open_engine
 from ..sources import SourceRecord, discover
 from ..store import (StoreError, check_files, describe_os_error, part_name, read_json, read_part, rows_to_table,
                      write_json, write_table)
-from .base import OK, TIMING_SCHEMA, Stage
+from . import parsed
+from .base import OK, TIMING_SCHEMA, Shard, Stage
 from .filter import Filter
 from .ingest import SOURCE_SCHEMA, Ingest
 from .score import Score
@@ -92,7 +93,7 @@ def run_shard(out: str, stage_name: str, shard: int, cfg: dict, fp: str) -> dict
     stage = BY_NAME[stage_name]
     inputs = {name: read_part(out / name, shard).to_pandas() for name in stage.inputs}
     t0, c0 = time.perf_counter(), time.process_time()
-    res = stage.process(inputs, cfg)
+    res = stage.process_shard(inputs, cfg, Shard(out, shard, fp))
     seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     folder = out / stage.name
     part = part_name(shard)
@@ -112,6 +113,7 @@ def run_shard(out: str, stage_name: str, shard: int, cfg: dict, fp: str) -> dict
              "host": socket.gethostname()}
     write_json(folder / "_markers" / f"{part}.json", {"fingerprint": fp, "shard": shard, "stats": stats,
                                                       "files": files})
+    stage.shard_done(Shard(out, shard, fp))
     return stats
 
 
@@ -214,7 +216,7 @@ def _check_writable(out: Path) -> None:
 
 def _drop_stale(folder: Path, n_shards: int) -> None:
     """Remove parts beyond the current plan and temp files left by a crash."""
-    for sub in (folder, folder / "_markers", folder / "_timings"):
+    for sub in (folder, folder / "_markers", folder / "_timings", folder / parsed.FOLDER):
         if not sub.is_dir():
             continue
         for p in sub.iterdir():
@@ -251,6 +253,9 @@ def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, for
     done = _survey(out, fps)
     for name in ("sources", *BY_NAME, "dataset"):
         _drop_stale(out / name, n_shards)
+    for i in range(n_shards):
+        if done["split"][i]:  # left by a run stopped between split's marker and its clean-up
+            parsed.discard(out, i)
     _write_sources(out, shards, source_fps, done["sources"])
     summary = {}
     engine = None

@@ -1,4 +1,8 @@
-"""Stage 2: UV islands, each row carrying its own compact mesh."""
+"""Stage 2: UV islands, each row carrying its own compact mesh.
+
+Run by the runner, it cuts the primitives ingest parsed (:mod:`.parsed`) and parses only the
+files it does not find there, or finds changed since ingest.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -8,7 +12,8 @@ from ..geometry import triangle_areas_3d, signed_areas_2d
 from ..islands import Island, split_islands, topology
 from ..loaders import load_object
 from ..mesh import MeshError
-from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
+from . import parsed
+from .base import STATUS_FIELDS, Shard, Stage, StageResult, ok_rows, status
 
 ISLAND_KEY_FIELDS = [
     ("island_id", pa.string()), ("object_id", pa.string()),
@@ -61,15 +66,26 @@ class Split(Stage):
     ])
 
     def process(self, inputs, cfg):
+        return self._split(inputs, cfg, None)
+
+    def process_shard(self, inputs, cfg, shard: Shard):
+        return self._split(inputs, cfg, parsed.Reader.open(shard.out, shard.index))
+
+    def shard_done(self, shard: Shard) -> None:
+        parsed.discard(shard.out, shard.index)
+
+    def _split(self, inputs, cfg, cache: parsed.Reader | None) -> StageResult:
         ci, cs = cfg["ingest"], cfg["split"]
         rows = []
         empty = dict(n_vertices=0, n_faces=0, area_3d=0.0, area_uv=0.0, signed_area_uv=0.0, boundary_loops=0,
                      euler=0, nonmanifold_edges=0, vertices=[], faces=[], uv=[])
         for obj in ok_rows(inputs["ingest"]).to_dict("records"):
             oid = obj["object_id"]
+            prims = cache.get(oid, obj["path"], obj["sha256"]) if cache is not None else None
             try:
-                prims = load_object(obj["path"], obj["format"], max_faces=ci["max_faces"],
-                                    max_file_bytes=ci["max_file_bytes"], weld_tolerance=ci["weld_tolerance"])
+                if prims is None:
+                    prims = load_object(obj["path"], obj["format"], max_faces=ci["max_faces"],
+                                        max_file_bytes=ci["max_file_bytes"], weld_tolerance=ci["weld_tolerance"])
             except MeshError as exc:  # the file changed or vanished since ingest
                 rows.append({"island_id": island_id(oid, -1, -1), "object_id": oid, "primitive": -1,
                              "primitive_name": "", "island": -1, **empty, **status(exc.reason, exc.detail, False)})
