@@ -136,7 +136,8 @@ def test_without_a_usable_parse_split_parses_the_files_itself(corpus, small_cfg,
     monkeypatch.setattr("artuv_bench.curate.split.load_object",
                         lambda path, *a, **k: calls.update([os.path.realpath(path)]) or real(path, *a, **k))
     if damage == "other_fingerprint":  # the runner would redo ingest (and its parse): split alone
-        part = next(p for p in sorted((out / "ingest").glob("part-*.parquet")) if (pd.read_parquet(p).status == "ok").any())
+        part = next(p for p in sorted((out / "ingest").glob("part-*.parquet"))
+                    if (pd.read_parquet(p).status == "ok").any())
         shard = int(part.stem.split("-")[1])
         assert (out / "ingest" / parsed.FOLDER / f"{part.stem}.npz").is_file()
         assert parsed.Reader.open(out, shard) is None

@@ -48,7 +48,7 @@ FOLDER = "_parsed"  # under the ingest folder: pandas and pyarrow skip names tha
 INDEX = "index.json"
 VERSION = 1
 _CODEC = "zstd"
-_LEVEL = 1  # level 1 is 4x smaller than the raw arrays here; higher levels cost more than they save
+_LEVEL = 1  # zstd's fastest level: a quarter of the raw arrays on the realistic corpus
 
 
 def cache_path(out: str | Path, shard: int) -> Path:
@@ -66,8 +66,13 @@ def file_stamp(path: str | Path) -> tuple[int, int] | None:
 
 
 def discard(out: str | Path, shard: int) -> None:
-    """Remove a shard's cache (its split part is complete)."""
-    cache_path(out, shard).unlink(missing_ok=True)
+    """Remove a shard's cache (its split part is complete), and the folder once it is empty."""
+    path = cache_path(out, shard)
+    path.unlink(missing_ok=True)
+    try:
+        path.parent.rmdir()
+    except OSError:  # not empty (other shards' caches), or already gone
+        pass
 
 
 def _jsonable(info: dict) -> dict:

@@ -84,7 +84,8 @@ def run_shard(out: str, stage_name: str, shard: int, cfg: dict, fp: str) -> dict
     """Process one shard of one stage (in a worker process) and write its part and marker.
 
     Every file is written atomically; the marker, written last, lists each file's size and
-    sha256.  A worker killed half-way leaves at most temp files: the shard is redone.
+    sha256.  A worker killed half-way leaves at most temp files: the shard is redone.  The stage
+    then cleans up after itself (:meth:`Stage.shard_done`: split removes the parse ingest handed it).
     """
     out = Path(out)
     if not (out / "sources").is_dir():
