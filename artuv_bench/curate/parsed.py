@@ -10,8 +10,10 @@ starts, and with ``--jobs N`` (or Dask, Ray) the shard's split may run in anothe
 or on another machine than its ingest, so a hand-over in memory would have to hold every
 shard's meshes until split (82 MB of arrays on the realistic corpus, unbounded on a large
 one) and would still need this path for a resumed run.  Measured on the realistic corpus
-(314 objects, one process): parsing them takes 7.0 s of CPU, writing and reading their
-cache 0.6 s; the cache holds 20 MB (zstd level 1; the arrays are 82 MB, the files 119 MB).
+(314 objects; ``benchmarks/bench_parse.py``, one process, interleaved, a shared machine):
+parsing them takes about 7 s of CPU, writing the hand-over adds 0.6 s to ingest, and split
+takes 6 s less; ingest + split take 0.87 of the CPU time of parsing twice.  The hand-over
+holds 19.8 MB between the two stages (zstd level 1; the arrays are 82 MB, the files 119 MB).
 
 The file is not a table and no marker lists it, so tables stay byte-identical to a run
 without it and losing it costs only time: split parses every object it does not find
