@@ -111,6 +111,8 @@ def main() -> int:
     ap.add_argument("--limit", type=int, default=0, help="only the first N model files of each corpus (0: all)")
     ap.add_argument("--write", default=str(ROOT / "docs" / "performance.md"))
     ap.add_argument("--keep", action="store_true", help="keep the curated runs (printed)")
+    ap.add_argument("--compare-default", action="store_true",
+                    help="also curate with the baseline at its default settings and compare those tables")
     args = ap.parse_args()
     data = Path(args.data)
     corpora = {"base": (data / "artist" / "base-meshes", data / "MANIFEST.csv"),
@@ -134,9 +136,15 @@ def main() -> int:
                 res["new"] = curate(ROOT, source, manifest, tmp / f"{name}-new", "today")
                 n_parts, differ = compare_tables(tmp / f"{name}-old", tmp / f"{name}-new")
             if "default" in settings:
+                if args.compare_default:
+                    res["default-old"] = curate(old, source, manifest, tmp / f"{name}-default-old", "default")
                 res["default"] = curate(ROOT, source, manifest, tmp / f"{name}-default", "default")
             lines += report(name, res, n_parts if "today" in settings else 0,
                             differ if "today" in settings else [])
+            if "default-old" in res:
+                n, d = compare_tables(tmp / f"{name}-default-old", tmp / f"{name}-default")
+                lines += [f"- Tables at the default settings, baseline against new: {n - len(d)} of {n} Parquet parts "
+                          "byte-identical" + (f"; differ: {', '.join(d[:10])}" if d else "") + ".", ""]
     finally:
         if not args.keep:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True)
@@ -158,8 +166,9 @@ def report(name: str, res: dict, n_parts: int, differ: list[str]) -> list[str]:
         return r["stages"]["split"]["rows"]
 
     out = [f"### {name} corpus", ""]
-    cols = [k for k in ("old", "new", "default") if k in res]
-    label = {"old": "baseline, 10 it.", "new": "new, 10 it.", "default": "new, default (converged)"}
+    cols = [k for k in ("old", "new", "default-old", "default") if k in res]
+    label = {"old": "baseline, 10 it.", "new": "new, 10 it.", "default-old": "baseline, default",
+             "default": "new, default (converged)"}
     out += ["| | " + " | ".join(label[c] for c in cols) + " |", "|---|" + "---:|" * len(cols)]
     out.append("| wall s (1 core) | " + " | ".join(f"{res[c]['wall']:.1f}" for c in cols) + " |")
     out.append("| islands / s / core | " + " | ".join(f"{islands(res[c]) / res[c]['wall']:.0f}" for c in cols) + " |")
