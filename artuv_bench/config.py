@@ -55,15 +55,47 @@ def _merge(base: dict, over: dict, path: str = "") -> dict:
     return out
 
 
+def _take_stages(over: dict, into: dict) -> dict:
+    """``over`` without its ``[stages]`` table, which goes into ``into``: ``extra`` (the plugin stages,
+    ``"module:Class"`` or entry-point names) and one table of options per plugin stage, checked against
+    that stage's own defaults when the run loads it (:mod:`artuv_bench.curate.plugins`).  ``--set
+    stages.NAME.KEY=VALUE`` arrives as the key ``"NAME.KEY"``."""
+    if "stages" not in over:
+        return over
+    over = dict(over)
+    table = over.pop("stages")
+    if not isinstance(table, dict):
+        raise ValueError("config 'stages' must be a table")
+    for key, value in table.items():
+        if key == "extra":
+            if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+                raise ValueError("config 'stages.extra' must be a list of 'module:Class' or entry-point names")
+            into["extra"] = list(value)
+            continue
+        name, dot, option = key.partition(".")
+        if dot:
+            value = {option: value}
+        elif not isinstance(value, dict):
+            raise ValueError(f"config 'stages.{key}' must be a table: the options of the plugin stage {key!r}")
+        into[name] = {**into.get(name, {}), **copy.deepcopy(value)}
+    return over
+
+
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> dict:
-    """Defaults, then the TOML file (if any), then ``overrides``; unknown keys are errors."""
-    cfg = DEFAULTS
+    """Defaults, then the TOML file (if any), then ``overrides``; unknown keys are errors.
+
+    The optional ``[stages]`` table (plugin stages) is kept as given, and only when given, so a
+    config without plugin stages is exactly the built-in recipe's."""
+    cfg, stages = DEFAULTS, {}
     if path is not None:
         with open(path, "rb") as fh:
-            cfg = _merge(cfg, tomllib.load(fh))
+            cfg = _merge(cfg, _take_stages(tomllib.load(fh), stages))
     if overrides:
-        cfg = _merge(cfg, overrides)
-    return copy.deepcopy(cfg)
+        cfg = _merge(cfg, _take_stages(overrides, stages))
+    cfg = copy.deepcopy(cfg)
+    if stages:
+        cfg["stages"] = stages
+    return cfg
 
 
 def fingerprint(*parts) -> str:

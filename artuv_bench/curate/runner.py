@@ -34,6 +34,7 @@ from ..store import (StoreError, check_files, describe_os_error, part_name, read
 from .base import OK, TIMING_SCHEMA, Stage
 from .filter import Filter
 from .ingest import SOURCE_SCHEMA, Ingest
+from .plugins import StageError, config_parts, pipeline, stage_cfg
 from .score import Score
 from .select import Select
 from .split import Split
@@ -79,20 +80,35 @@ def shard_stats(stage: Stage, rows: list[dict]) -> dict:
             "objects": len({r["object_id"] for r in rows}), "objects_ok": len(objects_ok)}
 
 
-def run_shard(out: str, stage_name: str, shard: int, cfg: dict, fp: str) -> dict:
+def run_shard(out: str, stage_name: str, shard: int, cfg: dict, fp: str, import_path: str | None = None) -> dict:
     """Process one shard of one stage (in a worker process) and write its part and marker.
 
     Every file is written atomically; the marker, written last, lists each file's size and
     sha256.  A worker killed half-way leaves at most temp files: the shard is redone.
+    A plugin stage (:mod:`.plugins`, imported from ``import_path`` or the installed packages) that
+    raises stops the run as a built-in's exception does, with a :class:`StageError` naming it and
+    the shard; it may write only its own table.
     """
     out = Path(out)
     if not (out / "sources").is_dir():
         raise StoreError(f"worker on {socket.gethostname()} cannot see the output folder {out}: on a cluster, "
                          "--out must be a shared filesystem mounted at the same path on every worker")
-    stage = BY_NAME[stage_name]
+    plugin = stage_name not in BY_NAME
+    stage = {s.name: s for s in pipeline(cfg, STAGES, import_path)}[stage_name] if plugin else BY_NAME[stage_name]
     inputs = {name: read_part(out / name, shard).to_pandas() for name in stage.inputs}
     t0, c0 = time.perf_counter(), time.process_time()
-    res = stage.process(inputs, cfg)
+    if plugin:
+        try:
+            res = stage.process(inputs, stage_cfg(stage, cfg))
+        except Exception as exc:
+            raise StageError(f"plugin stage {stage_name!r} raised on shard {shard} ({type(exc).__name__}: {exc}); "
+                             "its other shards and the stages before it are kept: fix it and rerun the same "
+                             "command to redo only what is missing") from exc
+        if res.extra:
+            raise StageError(f"plugin stage {stage_name!r} returned extra tables ({', '.join(res.extra)}); a plugin "
+                             "stage writes only its own table (add another stage for another table)")
+    else:
+        res = stage.process(inputs, cfg)
     seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     folder = out / stage.name
     part = part_name(shard)
@@ -115,8 +131,8 @@ def run_shard(out: str, stage_name: str, shard: int, cfg: dict, fp: str) -> dict
     return stats
 
 
-def _run_item(out: str, stage_name: str, cfg: dict, item: tuple[int, str]) -> dict:
-    return run_shard(out, stage_name, item[0], cfg, item[1])
+def _run_item(out: str, stage_name: str, cfg: dict, import_path: str | None, item: tuple[int, str]) -> dict:
+    return run_shard(out, stage_name, item[0], cfg, item[1], import_path)
 
 
 def merge_stats(parts: list[dict]) -> dict:
@@ -164,13 +180,16 @@ def _write_sources(out: Path, shards: list[list[SourceRecord]], fps: list[str], 
                     "files": {f"sources/{part}.parquet": stamp}})
 
 
-def _plan(cfg: dict, source_fps: list[str]) -> dict[str, list[str]]:
+def _plan(cfg: dict, source_fps: list[str], stages: tuple[Stage, ...] = STAGES) -> dict[str, list[str]]:
     """Every part's fingerprint, computed before anything runs: stage name and version, its config
-    sections and its input parts' fingerprints (which a completed input's marker names)."""
+    sections and its input parts' fingerprints (which a completed input's marker names).  A plugin
+    stage's also holds its class and its own options (:func:`.plugins.config_parts`)."""
     fps = {"sources": list(source_fps)}
-    for stage in STAGES:
-        fps[stage.name] = [fingerprint(stage.name, stage.version, [cfg[k] for k in CONFIG_OF[stage.name]],
-                                       [fps[n][i] for n in stage.inputs]) for i in range(len(source_fps))]
+    for stage in stages:
+        conf = ([cfg[k] for k in CONFIG_OF[stage.name]] if stage.name in BY_NAME
+                else config_parts(stage, cfg))
+        fps[stage.name] = [fingerprint(stage.name, stage.version, conf, [fps[n][i] for n in stage.inputs])
+                           for i in range(len(source_fps))]
     return fps
 
 
@@ -239,23 +258,26 @@ def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, for
     from tqdm import tqdm
 
     check_engine(backend, jobs, scheduler, address)
+    import_path = os.getcwd()
+    stages = pipeline(cfg, STAGES, import_path)   # plugin stages checked before anything is written
+    names = [s.name for s in stages]
     out = Path(out)
     _check_writable(out)
     if force:
-        for name in ("sources", *BY_NAME, "dataset"):
+        for name in ("sources", *names, "dataset"):
             shutil.rmtree(out / name, ignore_errors=True)
     records = discover(source, kind, manifest=manifest, root=root)
     shards, source_fps = _plan_sources(records, cfg["run"]["shard_size"])
     n_shards = len(shards)
-    fps = _plan(cfg, source_fps)
+    fps = _plan(cfg, source_fps, stages)
     done = _survey(out, fps)
-    for name in ("sources", *BY_NAME, "dataset"):
+    for name in ("sources", *names, "dataset"):
         _drop_stale(out / name, n_shards)
     _write_sources(out, shards, source_fps, done["sources"])
     summary = {}
     engine = None
     try:
-        for stage in STAGES:
+        for stage in stages:
             t0 = time.perf_counter()
             expected = fps[stage.name]
             todo = [i for i in range(n_shards) if not done[stage.name][i]]
@@ -266,7 +288,7 @@ def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, for
                     engine = open_engine(backend, jobs, scheduler=scheduler, address=address)
                     if progress:
                         log(f"running on {engine.describe()}")
-                fn = functools.partial(_run_item, str(out), stage.name, cfg)
+                fn = functools.partial(_run_item, str(out), stage.name, cfg, import_path)
                 engine.map(fn, [(i, expected[i]) for i in todo], on_done=lambda: bar.update(1))
                 lost = [i for i in todo if (_marker(out, stage.name, i) or {}).get("fingerprint") != expected[i]]
                 if lost:
