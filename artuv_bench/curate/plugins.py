@@ -137,7 +137,10 @@ def pipeline(cfg: dict, builtins: tuple, import_path: str | None = None) -> tupl
         if section != "extra" and section not in seen:
             raise StageError(f"config [stages.{section}] names no stage in [stages] extra "
                              f"({', '.join(seen) or 'none'})")
-    return (*builtins, *_order(extras, {"sources", *(s.name for s in builtins)}))
+    ordered = _order(extras, {"sources", *(s.name for s in builtins)})
+    for stage in ordered:
+        own_config(stage, cfg)
+    return (*builtins, *ordered)
 
 
 def own_config(stage, cfg: dict) -> dict:
