@@ -188,6 +188,53 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def cmd_download(args) -> int:
+    """0 when every file is present and verified, 1 when any failed."""
+    from .download import download, plan
+
+    if args.dry_run:
+        rows = plan(args.sets, manifest=args.manifest, base_url=args.base_url)
+        bad = 0
+        for r, url, why in rows:
+            print(f"{r['file']}\t{url or 'UNAVAILABLE: ' + why}")
+            bad += bool(why)
+        print(f"{len(rows)} files, {bad} without a usable source", file=sys.stderr)
+        return 1 if bad else 0
+    summary = download(args.sets, args.out, manifest=args.manifest, base_url=args.base_url, jobs=args.jobs,
+                       retries=args.retries, backoff=args.backoff, timeout=args.timeout,
+                       progress=not args.quiet)
+    print(summary.format())
+    return 0 if summary.ok else 1
+
+
+def add_download_parser(sub) -> argparse.ArgumentParser:
+    from .download import BASE_URL_ENV, DATA_ENV, DEFAULT_BASE_URL, SET_HELP, SETS
+
+    d = sub.add_parser(
+        "download", help="fetch the benchmark's public meshes from their pinned GitHub sources",
+        description="Fetch the files of a set from the repositories and commits that the shipped manifests "
+                    "name, verify each sha256 and lay them out as a data root.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="sets:\n" + "\n".join(f"  {n:<12} {SET_HELP.get(n, '')}" for n in SETS)
+               + "\n\nexamples:\n  artuv-bench download fam base-meshes --out data\n"
+                 "  artuv-bench download realistic --out data\n"
+                 "  artuv-bench download all --dry-run")
+    d.add_argument("sets", nargs="+", choices=list(SETS), metavar="SET",
+                   help=f"one or more of: {', '.join(SETS)}")
+    d.add_argument("--out", help=f"data root to write (default: ${DATA_ENV} if set, else ./data)")
+    d.add_argument("--jobs", type=int, default=4, help="parallel downloads (default: 4)")
+    d.add_argument("--base-url", help=f"replaces {DEFAULT_BASE_URL} (default: ${BASE_URL_ENV} if set)")
+    d.add_argument("--retries", type=int, default=3, help="extra attempts on transient errors (default: 3)")
+    d.add_argument("--backoff", type=float, default=1.0,
+                   help="seconds before the first retry, doubled each time (default: 1)")
+    d.add_argument("--timeout", type=float, default=60.0, help="socket timeout in seconds (default: 60)")
+    d.add_argument("--manifest", help="CSV to use instead of the shipped manifests")
+    d.add_argument("--dry-run", action="store_true", help="list the URLs and problems; fetch nothing")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=cmd_download)
+    return d
+
+
 def _engine_args(p: argparse.ArgumentParser) -> None:
     """--backend/--scheduler/--address: where the shards (curate) or meshes (evaluate) run; docs/scaling.md."""
     p.add_argument("--backend", default="loky", choices=["loky", "dask", "ray"],
@@ -297,11 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("methods", help="list the unwrappers").set_defaults(func=cmd_methods)
     sub.add_parser("benchmarks", help="list the benchmarks").set_defaults(func=cmd_benchmarks)
-    try:
-        from .download import add_parser as add_download
-        add_download(sub)
-    except ImportError:
-        pass
+    add_download_parser(sub)
     return p
 
 

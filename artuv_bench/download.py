@@ -1,4 +1,4 @@
-"""``artuv-bench download``: fetch the benchmark's public meshes from their pinned sources.
+"""Fetch the benchmark's public meshes from their pinned sources (the library behind ``artuv-bench download``).
 
 The package ships only metadata: ``artuv_bench/data/manifest.csv`` (a copy of the data root's
 ``MANIFEST.csv``) and, for each folder with a manifest of its own (:data:`FOLDERS`: ``artist/realistic/``),
@@ -19,7 +19,6 @@ Standard library only (``urllib.request``); ``tqdm`` draws the progress bar.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import hashlib
 import http.client
@@ -638,64 +637,3 @@ def download(which: str | Iterable[str] = "all", out: str | os.PathLike | None =
         write_root_files(rows, summary)
     summary.seconds = time.monotonic() - t0
     return summary
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``download`` on an ``argparse`` subparsers object (``set_defaults(func=cmd_download)``)."""
-    d = subparsers.add_parser(
-        "download", help="fetch the benchmark's public meshes from their pinned GitHub sources",
-        description="Fetch the files of a set from the repositories and commits that the shipped manifests "
-                    "name, verify each sha256 and lay them out as a data root.",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="sets:\n" + "\n".join(f"  {n:<12} {SET_HELP.get(n, '')}" for n in SETS)
-               + "\n\nexamples:\n  artuv-bench download fam base-meshes --out data\n"
-                 "  artuv-bench download realistic --out data\n"
-                 "  artuv-bench download all --dry-run")
-    d.add_argument("sets", nargs="+", choices=list(SETS), metavar="SET",
-                   help=f"one or more of: {', '.join(SETS)}")
-    d.add_argument("--out", help=f"data root to write (default: ${DATA_ENV} if set, else ./data)")
-    d.add_argument("--jobs", type=int, default=4, help="parallel downloads (default: 4)")
-    d.add_argument("--base-url", help=f"replaces {DEFAULT_BASE_URL} (default: ${BASE_URL_ENV} if set)")
-    d.add_argument("--retries", type=int, default=3, help="extra attempts on transient errors (default: 3)")
-    d.add_argument("--backoff", type=float, default=1.0,
-                   help="seconds before the first retry, doubled each time (default: 1)")
-    d.add_argument("--timeout", type=float, default=60.0, help="socket timeout in seconds (default: 60)")
-    d.add_argument("--manifest", help="CSV to use instead of the shipped manifests")
-    d.add_argument("--dry-run", action="store_true", help="list the URLs and problems; fetch nothing")
-    d.add_argument("--quiet", action="store_true", help="no progress bar")
-    d.set_defaults(func=cmd_download)
-    return d
-
-
-def cmd_download(args) -> int:
-    """CLI handler: 0 when every file is present and verified, 1 when any failed."""
-    if args.dry_run:
-        rows = plan(args.sets, manifest=args.manifest, base_url=args.base_url)
-        bad = 0
-        for r, url, why in rows:
-            print(f"{r['file']}\t{url or 'UNAVAILABLE: ' + why}")
-            bad += bool(why)
-        print(f"{len(rows)} files, {bad} without a usable source", file=sys.stderr)
-        return 1 if bad else 0
-    summary = download(args.sets, args.out, manifest=args.manifest, base_url=args.base_url, jobs=args.jobs,
-                       retries=args.retries, backoff=args.backoff, timeout=args.timeout,
-                       progress=not args.quiet)
-    print(summary.format())
-    return 0 if summary.ok else 1
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m artuv_bench.download SET... [options]`` (the same as ``artuv-bench download``)."""
-    p = argparse.ArgumentParser(prog="python -m artuv_bench.download")
-    sub = p.add_subparsers(dest="command", required=True)
-    add_parser(sub)
-    args = p.parse_args(["download", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except (FileNotFoundError, ValueError) as exc:
-        print(f"artuv-bench download: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

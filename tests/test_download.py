@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from artuv_bench import download as dl
+from artuv_bench.cli import add_download_parser, build_parser
 
 COMMIT = "0123456789abcdef0123456789abcdef01234567"
 SHIPPED = Path(dl.__file__).parent / "data" / "manifest.csv"
@@ -269,8 +270,7 @@ def test_env_base_url_and_cli_handler(server, synthetic, tmp_path, monkeypatch, 
     monkeypatch.setenv(dl.BASE_URL_ENV, server.base + "/")
     assert dl.resolve_base_url() == server.base
     assert dl.resolve_base_url("https://mirror.example/raw") == "https://mirror.example/raw"
-    p = argparse.ArgumentParser()
-    dl.add_parser(p.add_subparsers(dest="command"))
+    p = build_parser()                                   # artuv-bench's own parser
     out = tmp_path / "out"
     args = p.parse_args(["download", "fam", "misc", "--out", str(out), "--manifest", str(manifest),
                          "--jobs", "2", "--backoff", "0", "--quiet"])
@@ -551,7 +551,7 @@ def test_complete_realistic_download_rebuilds_the_shared_folder(data, tmp_path):
 
 def test_download_help_names_the_realistic_set():
     p = argparse.ArgumentParser(prog="artuv-bench")
-    d = dl.add_parser(p.add_subparsers(dest="command"))
+    d = add_download_parser(p.add_subparsers(dest="command"))
     text = d.format_help()
     assert "artuv-bench download realistic" in text and "realistic" in text.split("sets:")[1]
     assert p.parse_args(["download", "realistic"]).sets == ["realistic"]
