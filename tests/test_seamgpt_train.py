@@ -122,7 +122,8 @@ def _train(cur, out, steps, **kw):
 # ------------------------------------------------------------------------------------------- training
 
 def test_training_excludes_test_objects_and_truncates(tiny_corpus, tmp_path):
-    from artuv_bench.models.seamgpt.train import TestObjectLeak, load_objects, model_from_checkpoint
+    from artuv_bench.models.seamgpt.data import TestObjectLeak, load_objects
+    from artuv_bench.models.seamgpt.weights import model_from_checkpoint
 
     cur, shas = tiny_corpus
     objects, stats = load_objects(cur)
@@ -152,7 +153,9 @@ def test_training_excludes_test_objects_and_truncates(tiny_corpus, tmp_path):
 
 def test_augmented_examples_are_deterministic_and_consistent(tiny_corpus):
     from artuv_bench.models.seamgpt.tokens import EOS, SOS, detokenize, tokenize
-    from artuv_bench.models.seamgpt.train import TrainConfig, augment, example, load_objects, model_config
+    from artuv_bench.models.seamgpt.data import augment, example, load_objects
+    from artuv_bench.models.seamgpt.train import TrainConfig
+    from artuv_bench.models.seamgpt.weights import model_config
 
     cur, _ = tiny_corpus
     box_ = next(o for o in load_objects(cur)[0] if o.object_id == "files/box.obj")
@@ -176,6 +179,7 @@ def test_augmented_examples_are_deterministic_and_consistent(tiny_corpus):
 
 def test_training_resumes_to_the_same_state(tiny_corpus, tmp_path, monkeypatch):
     import artuv_bench.models.seamgpt.train as T
+    from artuv_bench.models.seamgpt.weights import model_from_checkpoint
 
     cur, _ = tiny_corpus
     _train(cur, tmp_path / "straight", 6)
@@ -191,8 +195,8 @@ def test_training_resumes_to_the_same_state(tiny_corpus, tmp_path, monkeypatch):
     monkeypatch.setattr(T, "_lr", real_lr)
     summary = _train(cur, tmp_path / "resumed", 6)      # picks up last.pt at step 4
     assert summary["steps_done"] == 6
-    a, _ = T.model_from_checkpoint(tmp_path / "straight" / "model.pt")
-    b, _ = T.model_from_checkpoint(tmp_path / "resumed" / "model.pt")
+    a, _ = model_from_checkpoint(tmp_path / "straight" / "model.pt")
+    b, _ = model_from_checkpoint(tmp_path / "resumed" / "model.pt")
     for (n, p), (_, q) in zip(a.state_dict().items(), b.state_dict().items()):
         assert torch.equal(p, q), n
     import pandas as pd
@@ -221,7 +225,7 @@ def test_cli_trains_seamgpt(tiny_corpus, tmp_path, capsys):
 # ------------------------------------------------------------------------------------------- provider
 
 def tiny_checkpoint(path, seed=0, **kw):
-    from artuv_bench.models.seamgpt.train import FORMAT
+    from artuv_bench.models.seamgpt.weights import FORMAT
 
     torch.manual_seed(seed)
     cfg = dataclasses.replace(SeamGPTConfig.small(), **{**TINY, **kw})
@@ -277,7 +281,7 @@ def test_provider_without_seams_still_makes_disks(tmp_path, monkeypatch):
 
 def test_bad_checkpoints_give_clear_errors(tmp_path, monkeypatch):
     from artuv_bench.models.seamgpt import provider as P
-    from artuv_bench.models.seamgpt.train import model_from_checkpoint
+    from artuv_bench.models.seamgpt.weights import model_from_checkpoint
     from artuv_bench.seams import get_provider
 
     garbage = tmp_path / "garbage.pt"

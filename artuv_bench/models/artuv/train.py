@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ import numpy as np
 from ..training import batch_indices as shared_batch_indices
 from ..training import pick_device, truncate_csv, warmup_cosine
 from ..checkpoint import load_checkpoint, save_checkpoint
+from ..plots import training_curves
 from .model import ArtUVConfig, ArtUVNet
 
 FORMAT = "artuv-bench/artuv-model"
@@ -363,31 +363,6 @@ def train(cfg: TrainConfig) -> dict:
 
 
 def plot_curves(run: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import pandas as pd
-
-    log = pd.read_csv(run / "log.csv")
-    val = pd.read_csv(run / "val.csv") if (run / "val.csv").stat().st_size > 0 else None
     terms = ["total", "recon", "silhouette", "distortion", "overlap", "flips"]
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5))
-    w = max(1, len(log) // 50)
-    for ax, t in zip(axes.flat, terms):
-        ax.plot(log["step"], log[t].rolling(w, min_periods=1).mean(), label=f"train (mean of {w})", lw=1)
-        if val is not None and len(val) and t in val:
-            ax.plot(val["step"], val[t], "o-", ms=3, label="validation")
-            if f"init_{t}" in val:
-                ax.axhline(val[f"init_{t}"].iloc[-1], color="gray", ls="--", lw=1, label="validation, Q_i (init)")
-        ax.set_title(t)
-        ax.set_xlabel("step")
-        if t != "flips":
-            ax.set_yscale("log")
-    axes.flat[0].legend(fontsize=7)
-    fig.suptitle(f"ArtUV training: {run.name}")
-    fig.tight_layout()
-    path = run / "loss_curves.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return training_curves(run, [(t, t, t != "flips") for t in terms], (2, 3), (12, 6.5), f"ArtUV training: {run.name}",
+                           legend_size=7)

@@ -39,7 +39,7 @@ import numpy as np
 
 from ...mesh import Mesh
 from ...seams import PROVIDERS, ProviderInfo
-from .train import model_from_checkpoint
+from .weights import model_from_checkpoint
 
 __all__ = ["SeamGPTProvider", "default_weights", "model_from_checkpoint"]
 
