@@ -140,8 +140,9 @@ def test_the_curation_stage_walkthrough_runs_as_written(tmp_path):
     with_plugin, plain = parts(out), parts(work / "plain")
     assert {k: v for k, v in with_plugin.items() if not k.startswith("aspect/")} == plain
 
-    # a changed option of the plugin redoes only its parts
-    run(commands[0], "--set", "stages.aspect.max_aspect=1.5")
+    # a changed option of the plugin redoes only its parts (in two worker processes, which import the
+    # plugin from the folder the run was started in)
+    run(commands[0], "--set", "stages.aspect.max_aspect=1.5", "--jobs", "2")
     stats = {d.name: json.loads((d / "_stats.json").read_text()) for d in out.iterdir() if (d / "_stats.json").is_file()}
     assert set(stats) == {"ingest", "split", "filter", "unwrap", "score", "select", "validate", "aspect"}
     assert stats["aspect"]["shards_run"] == stats["aspect"]["shards"] >= 2

@@ -12,6 +12,9 @@ the size and sha256 of each file; the driver plans from markers only, never from
 order in which shards finish, so a lost worker's shard is simply redone.  Before any
 work, every completed part is checked against its marker: a damaged part stops the
 run with a message naming it (delete it and rerun to redo just that shard).
+
+Stages named in the config's ``[stages] extra`` (:mod:`.plugins`) run after the built-in ones,
+the same way, each with its own table.
 """
 from __future__ import annotations
 
@@ -34,7 +37,7 @@ from ..store import (StoreError, check_files, describe_os_error, part_name, read
 from .base import OK, TIMING_SCHEMA, Stage
 from .filter import Filter
 from .ingest import SOURCE_SCHEMA, Ingest
-from .plugins import StageError, config_parts, pipeline, stage_cfg
+from .plugins import StageError, config_parts, pipeline, specs, stage_cfg
 from .score import Score
 from .select import Select
 from .split import Split
@@ -258,7 +261,7 @@ def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, for
     from tqdm import tqdm
 
     check_engine(backend, jobs, scheduler, address)
-    import_path = os.getcwd()
+    import_path = os.getcwd() if specs(cfg) else None
     stages = pipeline(cfg, STAGES, import_path)   # plugin stages checked before anything is written
     names = [s.name for s in stages]
     out = Path(out)
