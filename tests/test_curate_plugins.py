@@ -56,6 +56,9 @@ def test_plugin_stages_come_after_the_built_ins_in_input_order(monkeypatch):
     ({"schema": pa.schema([("island_id", pa.string()), ("object_id", pa.string())])}, {}, "lacks status, reason"),
     ({"name": "Bad Name"}, {}, "needs a name of lower-case letters"),
     ({"config": ("nosuch",)}, {}, "reads config section 'nosuch'"),
+    ({"config": "score"}, {}, "config must be a tuple"),
+    ({"inputs": "split"}, {}, "inputs must be a tuple"),
+    ({"version": 2}, {}, "needs a version string"),
     ({}, {"other": {"x": 1}}, "[stages.other] names no stage"),
 ])
 def test_a_wrong_plugin_is_refused_clearly(monkeypatch, attrs, options, message):

@@ -90,7 +90,10 @@ def _check(spec: str, stage, cfg: dict) -> None:
     inputs = getattr(stage, "inputs", None)
     if not isinstance(inputs, tuple) or not all(isinstance(i, str) for i in inputs):
         raise StageError(f"stage {name!r} ({spec}): inputs must be a tuple of stage names")
-    for section in getattr(stage, "config", ()):
+    sections = getattr(stage, "config", ())
+    if not isinstance(sections, tuple) or not all(isinstance(c, str) for c in sections):
+        raise StageError(f"stage {name!r} ({spec}): config must be a tuple of config section names")
+    for section in sections:
         if section not in cfg or section == "stages":
             raise StageError(f"stage {name!r} ({spec}) reads config section {section!r}, which the pipeline "
                              f"config does not have (its own options go in defaults, set under [stages.{name}])")
