@@ -26,7 +26,8 @@ DEFAULTS: dict = {
         "drop_cross_island_overlap": False,
         "drop_overlapping_objects": False,
     },
-    "unwrap": {"backend": "blender", "iterations": 640, "tolerance": 1e-5, "first_round": 10, "timeout_s": 120.0},
+    "unwrap": {"backend": "blender", "iterations": 640, "tolerance": 1e-5, "first_round": 10, "timeout_s": 120.0,
+               "batch": False},
     "score": {
         "alignment": "axis",
         "resolution": 128,

@@ -3,7 +3,8 @@ import pytest
 
 from artuv_bench.geometry import signed_areas_2d, triangle_areas_3d
 from artuv_bench.shapes import bent_strip, grid
-from artuv_bench.unwrap import UnwrapError, check_uv, unwrap_chart
+from artuv_bench.unwrap import (ChartUV, NotConverged, UnwrapError, check_uv, relative_change, schedule, sd_energy,
+                                unwrap_chart, unwrap_charts)
 
 
 def area_ratio_spread(V, F, uv):
@@ -53,3 +54,131 @@ def test_unknown_backend_is_refused():
     P, F = grid(2)
     with pytest.raises(ValueError, match="unknown unwrap backend"):
         unwrap_chart(np.c_[P, np.zeros(len(P))], F, "nope")
+
+
+# --- batched Blender calls (unwrap_charts) --------------------------------------------------------
+
+def sheet(n=6, m=3, sx=2.0, sy=1.0, lift=0.0):
+    P, F = grid(n, m)
+    return np.c_[P * [sx, sy], lift * P[:, 0] ** 2], F
+
+
+def tetrahedron():
+    """A closed chart: not a disk, Blender gives a vertex two UVs (``blender_split_vertex``)."""
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    return V, np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+
+
+def test_a_batch_of_one_chart_is_the_per_chart_layout():
+    # one chart in the call: Blender's own placement, which normalise_like_single must leave alone
+    m = bent_strip()
+    res, calls = unwrap_charts([(m.V, m.F)], 10)
+    one = unwrap_chart(m.V, m.F, "blender", 10)
+    assert len(calls) == 1 and calls[0].charts == 1 and calls[0].faces == len(m.F)
+    assert np.abs(res[0].uv - one.uv).max() < 1e-6  # float32 UVs, mapped in float64
+    assert res[0].energy == pytest.approx(one.energy, rel=1e-6) and res[0].iterations == one.iterations == 10
+
+
+def test_a_chart_beside_a_single_triangle_keeps_its_per_chart_layout():
+    # the packer stands the chart up and shrinks both into the unit square: undone per chart
+    m = bent_strip()
+    tri = (np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
+    res, _ = unwrap_charts([(m.V, m.F), tri], 10)
+    one = unwrap_chart(m.V, m.F, "blender", 10)
+    assert np.abs(res[0].uv - one.uv).max() < 1e-5
+
+
+def test_batched_shapes_match_per_chart_shapes_on_smooth_charts():
+    # the same shape (energy) as alone, whatever the other charts of the call; the placement (turn)
+    # may differ: the rotation Blender's solver leaves is not a property of the chart alone
+    charts = [(bent_strip(*a).V, bent_strip(*a).F) for a in [(16, 4, 1.5), (24, 6, 2.5), (10, 10, 3.0)]]
+    res, _ = unwrap_charts(charts + charts, 10)
+    for (V, F), r, r2 in zip(charts, res, res[3:]):
+        one = unwrap_chart(V, F, "blender", 10)
+        assert r.energy == pytest.approx(one.energy, rel=1e-7) and r2.energy == pytest.approx(one.energy, rel=1e-7)
+
+
+def test_batched_rounds_stop_each_chart_by_its_own_rule():
+    charts = [sheet(), sheet(8, 4, 1.0, 1.0, 0.4), (bent_strip().V, bent_strip().F),
+              (bent_strip(24, 6, 2.5).V, bent_strip(24, 6, 2.5).F)]
+    res, calls = unwrap_charts(charts, 640, 1e-5, 10)
+    # every round is one call for the charts still going, and a chart stops at its first small change
+    assert [c.iterations for c in calls] == [10, 20, 40, 80, 160, 320, 640][:len(calls)]
+    assert [c.charts for c in calls] == sorted([c.charts for c in calls], reverse=True)
+    assert calls[0].charts == len(charts)
+    for (V, F), r in zip(charts, res):
+        assert isinstance(r, ChartUV) and r.converged
+        ks = [k for k, _ in r.rounds]
+        assert ks == schedule(640, 1e-5, 10)[:len(ks)] and r.iterations == ks[-1]
+        changes = [relative_change(a, b) for (_, a), (_, b) in zip(r.rounds, r.rounds[1:])]
+        assert all(c > 1e-5 for c in changes[:-1]) and changes[-1] <= 1e-5
+        assert r.energy == sd_energy(V, F, r.uv)
+        assert r.call_seconds > 0
+    # the same rounds as alone (smooth charts: the same shapes, test above), and not all the same round
+    alone = [unwrap_chart(V, F, "blender", 640, 1e-5, 10) for V, F in charts]
+    assert [r.iterations for r in res] == [a.iterations for a in alone]
+    assert len({r.iterations for r in res}) > 1
+    assert area_ratio_spread(*charts[0], res[0].uv) == pytest.approx(1.0, abs=0.02)  # the isometric sheet
+    # the shares of the calls add up to the calls
+    assert sum(r.call_seconds for r in res) == pytest.approx(sum(c.call_seconds for c in calls))
+
+
+def test_a_bad_chart_in_a_batch_gets_its_per_chart_reason_and_the_others_go_on():
+    good = [sheet(), (bent_strip().V, bent_strip().F)]
+    bad = tetrahedron()
+    with pytest.raises(UnwrapError) as alone:
+        unwrap_chart(*bad, "blender", 10)
+    res, _ = unwrap_charts([good[0], bad, good[1]], 10)
+    assert isinstance(res[1], UnwrapError) and res[1].reason == alone.value.reason
+    assert str(res[1]) == str(alone.value)
+    for (V, F), r in zip(good, (res[0], res[2])):
+        assert isinstance(r, ChartUV) and r.iterations == 10
+        check_uv(r.uv, F, "blender")
+
+
+def test_a_chart_still_changing_at_the_budget_is_not_converged_in_a_batch():
+    m = bent_strip(24, 6, 2.5)
+    res, _ = unwrap_charts([(m.V, m.F), sheet()], 20, 1e-12, 10)
+    assert isinstance(res[0], NotConverged) and res[0].result.iterations == 20
+    assert res[0].reason == "unwrap_not_converged"
+
+
+def test_batched_and_per_island_agree_on_real_objects(data):
+    # a few real objects at Blender's default 10 iterations: the same islands succeed and fail, the
+    # same way; the layouts are Blender's for each call (not equal: test_blender_couples_the_charts...)
+    from artuv_bench.islands import split_islands
+    from artuv_bench.loaders import load_object
+
+    names = ["3_point_shuriken.glb", "abacus.glb", "360_twist.glb"]
+    for name in names:
+        path = data / "artist" / "base-meshes" / name
+        if not path.is_file():
+            pytest.skip(f"{path} is not in the data root")
+        charts = [(isl.V, isl.F) for prim in load_object(path, "glb") if prim.has_uv
+                  for isl in split_islands(prim, 0.0, 1e-6) if len(isl.F) >= 3]
+        res, calls = unwrap_charts(charts, 10)
+        assert calls[0].charts == len(charts)
+        for (V, F), r in zip(charts, res):
+            try:
+                one = unwrap_chart(V, F, "blender", 10)
+            except UnwrapError as exc:
+                assert isinstance(r, UnwrapError) and r.reason == exc.reason, name
+                continue
+            assert isinstance(r, ChartUV), name
+            assert r.energy == pytest.approx(one.energy, rel=0.2), name
+
+
+def test_blender_couples_the_charts_of_one_call(data):
+    # why batching is not the default: a real island's layout changes, beyond any similarity, when
+    # a two-triangle chart shares its call (if a later Blender stops doing this, revisit the default)
+    from artuv_bench.islands import split_islands
+    from artuv_bench.loaders import load_object
+
+    path = data / "artist" / "base-meshes" / "abacus.glb"
+    if not path.is_file():
+        pytest.skip(f"{path} is not in the data root")
+    isl = split_islands(load_object(path, "glb")[0], 0.0, 1e-6)[0]
+    quad = (np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]), np.array([[0, 1, 2], [0, 2, 3]]))
+    res, _ = unwrap_charts([(isl.V, isl.F), quad], 10)
+    one = unwrap_chart(isl.V, isl.F, "blender", 10)
+    assert abs(res[0].energy - one.energy) > 1e-4 * one.energy

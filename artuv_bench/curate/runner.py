@@ -46,6 +46,20 @@ BY_NAME = {s.name: s for s in STAGES}
 CONFIG_OF = {"ingest": ("ingest",), "split": ("ingest", "split"), "filter": ("filter",),
              "unwrap": ("unwrap",), "score": ("score",), "select": ("select",),
              "validate": ("score", "select")}
+#: config keys that stay out of the fingerprint at this value (added after runs existed: those runs resume)
+FINGERPRINT_NEUTRAL = {("unwrap", "batch"): False}
+
+
+def _config_parts(cfg: dict, stage: str) -> list[dict]:
+    """The config sections of ``stage`` as they enter its fingerprint."""
+    parts = []
+    for section in CONFIG_OF[stage]:
+        part = dict(cfg[section])
+        for (sec, key), neutral in FINGERPRINT_NEUTRAL.items():
+            if sec == section and key in part and part[key] == neutral:
+                del part[key]
+        parts.append(part)
+    return parts
 
 
 def _marker(out: Path, stage: str, shard: int) -> dict | None:
@@ -169,7 +183,7 @@ def _plan(cfg: dict, source_fps: list[str]) -> dict[str, list[str]]:
     sections and its input parts' fingerprints (which a completed input's marker names)."""
     fps = {"sources": list(source_fps)}
     for stage in STAGES:
-        fps[stage.name] = [fingerprint(stage.name, stage.version, [cfg[k] for k in CONFIG_OF[stage.name]],
+        fps[stage.name] = [fingerprint(stage.name, stage.version, _config_parts(cfg, stage.name),
                                        [fps[n][i] for n in stage.inputs]) for i in range(len(source_fps))]
     return fps
 
@@ -214,7 +228,7 @@ def _check_writable(out: Path) -> None:
 
 def _drop_stale(folder: Path, n_shards: int) -> None:
     """Remove parts beyond the current plan and temp files left by a crash."""
-    for sub in (folder, folder / "_markers", folder / "_timings"):
+    for sub in (folder, folder / "_markers", folder / "_timings", folder / "_batches"):
         if not sub.is_dir():
             continue
         for p in sub.iterdir():

@@ -5,6 +5,14 @@ the scale-free symmetric Dirichlet energy between rounds; 0 = run exactly ``iter
 see :mod:`artuv_bench.unwrap`.  Each row records the iterations used, the final energy and
 its last relative change.  An island still changing when the budget is spent is dropped
 with reason ``unwrap_not_converged``; its layout stays in the row for inspection.
+
+``[unwrap] batch = true`` (blender backend only; default false) unwraps a shard's islands
+together, one Blender call per round for every island still going
+(:func:`artuv_bench.unwrap.unwrap_charts`).  Its layouts are *not* the per-island ones
+(Blender's result for an island depends on the other islands of its call; docs/performance.md,
+"Batched unwrap"), so the key enters the fingerprint when true.  Per-island ``seconds`` and
+``call_seconds`` in ``unwrap/_timings/`` are then shares, by faces, of the batched calls; each
+call's real time is in ``unwrap/_batches/``.
 """
 from __future__ import annotations
 
@@ -12,8 +20,13 @@ import time
 
 import pyarrow as pa
 
-from ..unwrap import NotConverged, UnwrapError, unwrap_chart
+from ..unwrap import NotConverged, UnwrapError, unwrap_chart, unwrap_charts
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
+
+BATCH_SCHEMA = pa.schema([
+    ("call", pa.int32()), ("iterations", pa.int32()), ("islands", pa.int32()), ("faces", pa.int64()),
+    ("call_seconds", pa.float64()), ("seconds", pa.float64()),
+])
 from .split import island_arrays
 
 
@@ -35,30 +48,63 @@ class Unwrap(Stage):
         c = cfg["unwrap"]
         keep = set(ok_rows(inputs["filter"])["island_id"]) if len(inputs["filter"]) else set()
         split = inputs["split"]
+        records = split[split["island_id"].isin(keep)].to_dict("records")
+        if c.get("batch") and c["backend"] == "blender" and records:
+            return self._batched(records, c)
         rows, timings = [], []
-        for r in split[split["island_id"].isin(keep)].to_dict("records"):
+        for r in records:
             V, F, _ = island_arrays(r)
             t0 = time.perf_counter()
-            row = {"island_id": r["island_id"], "object_id": r["object_id"], "backend": c["backend"],
-                   "uv_unwrap": [], "iterations": 0, "energy": float("nan"), "rel_change": float("nan"),
-                   "converged": False}
-            call = None
             try:
                 res = unwrap_chart(V, F, c["backend"], c["iterations"], c["tolerance"], c["first_round"])
-                row.update(status())
-            except NotConverged as exc:
-                res = exc.result
-                row.update(status(exc.reason, exc.detail))
             except UnwrapError as exc:
-                res = None
-                row.update(status(exc.reason, exc.detail, dropped=False))
+                res = exc
             except Exception as exc:  # a solver crash on one island must not stop the shard
-                res = None
-                row.update(status("unwrap_exception", f"{type(exc).__name__}: {exc}"[:400], dropped=False))
-            if res is not None:
-                row.update(uv_unwrap=res.uv.reshape(-1), iterations=res.iterations, energy=res.energy,
-                           rel_change=res.rel_change, converged=res.converged)
-                call = res.call_seconds
+                res = exc
+            row, call = _row(r, c["backend"], res)
             rows.append(row)
             timings.append({"row_id": r["island_id"], "seconds": time.perf_counter() - t0, "call_seconds": call})
         return StageResult(rows, timings)
+
+    def _batched(self, records, c):
+        t0 = time.perf_counter()
+        charts = [island_arrays(r)[:2] for r in records]
+        try:
+            results, calls = unwrap_charts(charts, c["iterations"], c["tolerance"], c["first_round"])
+        except Exception as exc:  # the batched call itself crashed: every island gets the crash
+            results, calls = [exc] * len(charts), []
+        faces = [len(F) for _, F in charts]
+        rows, timings = [], []
+        for r, res, m in zip(records, results, faces):
+            row, call = _row(r, "blender", res)
+            rows.append(row)
+            timings.append({"row_id": r["island_id"], "call_seconds": call, "seconds": 0.0})
+        total = time.perf_counter() - t0
+        for t, m in zip(timings, faces):  # the stage's time, shared by faces like the calls
+            t["seconds"] = total * m / max(sum(faces), 1)
+        batches = [{"call": i, "iterations": b.iterations, "islands": b.charts, "faces": b.faces,
+                    "call_seconds": b.call_seconds, "seconds": b.seconds} for i, b in enumerate(calls)]
+        return StageResult(rows, timings, extra={"unwrap/_batches": (BATCH_SCHEMA, batches)})
+
+
+def _row(r: dict, backend: str, res) -> tuple[dict, float | None]:
+    """The unwrap row of split row ``r`` from a :class:`ChartUV` or the exception raised instead."""
+    row = {"island_id": r["island_id"], "object_id": r["object_id"], "backend": backend,
+           "uv_unwrap": [], "iterations": 0, "energy": float("nan"), "rel_change": float("nan"),
+           "converged": False}
+    if isinstance(res, NotConverged):
+        row.update(status(res.reason, res.detail))
+        res = res.result
+    elif isinstance(res, UnwrapError):
+        row.update(status(res.reason, res.detail, dropped=False))
+        res = None
+    elif isinstance(res, Exception):
+        row.update(status("unwrap_exception", f"{type(res).__name__}: {res}"[:400], dropped=False))
+        res = None
+    else:
+        row.update(status())
+    if res is None:
+        return row, None
+    row.update(uv_unwrap=res.uv.reshape(-1), iterations=res.iterations, energy=res.energy,
+               rel_change=res.rel_change, converged=res.converged)
+    return row, res.call_seconds

@@ -19,6 +19,7 @@ is spent raises :class:`NotConverged`, which carries the layout reached.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,3 +133,80 @@ def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterati
     if tolerance > 0 and not res.converged:
         raise NotConverged(res, tolerance)
     return res
+
+
+#: most charts per Blender call: above 1024 islands Blender's packer also tries arbitrary turns
+#: (``rotate_inside_square``), which :func:`.blender.normalise_like_single` does not undo
+MAX_BATCH = 1024
+
+
+@dataclass
+class BatchCall:
+    """One many-chart solver call: the round's iterations, its charts and faces, its seconds."""
+    iterations: int
+    charts: int
+    faces: int
+    call_seconds: float   # inside bpy.ops.uv.unwrap
+    seconds: float        # the whole call: mesh, modes, read-back, normalisation
+
+
+def unwrap_charts(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10, tolerance: float = 0.0,
+                  first_round: int = 10, max_batch: int = MAX_BATCH) -> tuple[list, list[BatchCall]]:
+    """Blender's Minimum Stretch on many charts, each round one call for every chart still going.
+
+    ``charts``: ``[(V (n_i, 3), F (m_i, 3))]``.  Returns ``(results, calls)``: per chart a
+    :class:`ChartUV` or the :class:`UnwrapError` (:class:`NotConverged` included) that
+    :func:`unwrap_chart` would raise, and the calls made.  The rounds and the stopping rule are
+    :func:`unwrap_chart`'s; a chart whose batched layout is non-finite, split or fails
+    :func:`check_uv` is redone alone by :func:`unwrap_chart` from its first round, so its reason
+    is the per-chart one.  ``call_seconds`` of a chart: its share, by faces, of each call it was in
+    (a chart redone alone adds its own calls).
+
+    The layouts are not those of :func:`unwrap_chart`: Blender's result for a chart depends on
+    the other charts of its call (:func:`.blender.minimum_stretch_many`).
+    """
+    from .blender import minimum_stretch_many
+
+    plan = schedule(iterations, tolerance, first_round)
+    results: list = [None] * len(charts)
+    history: list[list] = [[] for _ in charts]
+    secs = [0.0] * len(charts)
+    calls: list[BatchCall] = []
+    active = list(range(len(charts)))
+    for k in plan:
+        going = []
+        for lo in range(0, len(active), max_batch):
+            group = active[lo:lo + max_batch]
+            t0 = time.perf_counter()
+            uvs, call = minimum_stretch_many([charts[i] for i in group], k)
+            faces = np.array([len(charts[i][1]) for i in group], dtype=np.float64)
+            calls.append(BatchCall(k, len(group), int(faces.sum()), call, time.perf_counter() - t0))
+            for i, uv, share in zip(group, uvs, faces / max(faces.sum(), 1.0)):
+                V, F = charts[i]
+                secs[i] += call * share
+                try:
+                    if uv is None:
+                        raise UnwrapError("blender_batch_unusable", "")
+                    uv = check_uv(uv, F, "blender")
+                except UnwrapError:  # redo it alone, from the first round: the per-chart reason
+                    try:
+                        results[i] = unwrap_chart(V, F, "blender", iterations, tolerance, first_round)
+                        results[i].call_seconds += secs[i]
+                    except UnwrapError as exc:
+                        if isinstance(exc, NotConverged):
+                            exc.result.call_seconds += secs[i]
+                        results[i] = exc
+                    continue
+                energy = sd_energy(V, F, uv)
+                hist = history[i]
+                change = relative_change(hist[-1][1], energy) if hist else float("nan")
+                hist.append((k, energy))
+                res = ChartUV(uv, secs[i], k, energy, change, bool(tolerance > 0 and change <= tolerance), list(hist))
+                results[i] = res
+                if not res.converged:
+                    going.append(i)
+        active = going
+    for i in active:
+        if tolerance > 0:
+            results[i] = NotConverged(results[i], tolerance)
+    return results, calls

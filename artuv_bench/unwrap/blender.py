@@ -1,4 +1,4 @@
-"""Blender's Minimum Stretch (SLIM) through ``bpy``, one chart at a time.
+"""Blender's Minimum Stretch (SLIM) through ``bpy``: one chart per call, or many charts in one call.
 
 ``bpy`` is imported on first use, once per process, and the scene is reset to
 factory settings with no objects.  Each chart becomes a fresh mesh (built with
@@ -128,3 +128,61 @@ def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple
     if np.abs(uv[F.ravel()] - loop_uv).max(initial=0.0) > 1e-6:
         raise UnwrapError("blender_split_vertex", "a chart vertex received two UVs (the chart is not a disk)")
     return uv, timing["s"]
+
+
+
+def normalise_like_single(uv: np.ndarray) -> np.ndarray:
+    """``uv (k, 2)`` of one island of a many-chart call, placed as a call of its own places it.
+
+    Blender's unwrap ends with ``pack_islands`` (rotation "any", margin 0; ``GEO_uv_pack``):
+    each island is turned to its minimum-area bounding box and stood up (taller than wide),
+    the packer may turn it +90 degrees more, and all share one scale.  Alone, an island stays
+    standing, its box from the origin with the larger side 1.  So: stand a wide island up, move
+    its box to the origin, scale its larger side to 1.  This does not recover a half turn: the
+    solver's own orientation differs between the two calls (see :func:`minimum_stretch_many`).
+    """
+    ext = np.ptp(uv, axis=0)
+    turned = uv if ext[1] >= ext[0] else np.c_[uv[:, 1], -uv[:, 0]]
+    return (turned - turned.min(axis=0)) / max(float(ext.max()), 1e-300)
+
+
+def minimum_stretch_many(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10
+                         ) -> tuple[list, float]:
+    """Unwrap many charts ``[(V (n_i, 3), F (m_i, 3))]`` in one Blender call: ``([uv | None], seconds)``.
+
+    The charts become one mesh of disjoint components, unwrapped by one ``bpy.ops.uv.unwrap``;
+    each is mapped by :func:`normalise_like_single`.  None for a chart the call left non-finite
+    or with a vertex of two UVs: the caller unwraps it alone, so it gets exactly the reason a
+    call of its own gives.
+
+    Not equal to one call per chart.  Blender 5.0.1's result for a chart depends on the other
+    charts of the call (measured: a chart alone and the same chart with one more two-triangle
+    chart in the call differ by up to 2% of the chart's size after the best similarity; with a
+    single-triangle chart beside it they agree to float32 rounding).  SLIM itself runs chart by
+    chart (``intern/slim``: ``MatrixTransfer::parametrize``), so the coupling is in how the
+    parametrizer builds and orders the charts; it is not undone here.
+    """
+    sizes = np.array([len(V) for V, _ in charts], dtype=np.int64)
+    offsets = np.r_[0, np.cumsum(sizes)]
+    V = np.vstack([v for v, _ in charts])
+    F = np.vstack([f + o for (_, f), o in zip(charts, offsets)])
+    timing = {}
+
+    def operate(bpy):
+        t0 = time.perf_counter()
+        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
+                          fill_holes=False, correct_aspect=False)
+        timing["s"] = time.perf_counter() - t0
+
+    loop_uv = uv_operator(V, F, operate)
+    out, lo = [], 0
+    for v, f in charts:
+        lu = loop_uv[lo:lo + f.size]
+        lo += f.size
+        uv = np.zeros((len(v), 2))
+        uv[f.ravel()] = lu
+        split = np.abs(uv[f.ravel()] - lu).max(initial=0.0)
+        size = np.ptp(lu, axis=0).max(initial=0.0) if len(lu) else 0.0
+        ok = np.isfinite(lu).all() and split <= 0.5e-6 * size  # the single call's 1e-6, at its scale 1
+        out.append(normalise_like_single(uv) if ok else None)
+    return out, timing["s"]
