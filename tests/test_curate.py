@@ -168,3 +168,34 @@ def test_slim_backend_runs_the_same_pipeline(corpus, small_cfg, tmp_path):
     assert (unwrap.backend == "slim").all() and (unwrap.status == "ok").all()
     timing = pq.read_table(next((out / "unwrap" / "_timings").glob("*.parquet"))).to_pandas()
     assert (timing.call_seconds > 0).all() and (timing.seconds >= timing.call_seconds).all()
+
+
+def test_batched_unwrap_redoes_only_the_unwrap_and_after(reference, corpus, small_cfg, tmp_path):
+    out = tmp_path / "batched"
+    shutil.copytree(reference[0], out)
+    cfg = copy.deepcopy(small_cfg)
+    cfg["unwrap"]["batch"] = True
+    summary = runner.curate(corpus, out, cfg, progress=False)
+    assert [summary[s]["shards_run"] for s in ("ingest", "split", "filter")] == [0, 0, 0]
+    assert summary["unwrap"]["shards_run"] == summary["unwrap"]["shards"]
+    ref = pd.read_parquet(reference[0] / "unwrap").set_index("island_id")
+    got = pd.read_parquet(out / "unwrap").set_index("island_id")
+    assert list(got.index) == list(ref.index)
+    assert (got[["status", "reason", "iterations", "converged"]] == ref[["status", "reason", "iterations",
+                                                                         "converged"]]).all().all()
+    batches = pd.read_parquet(out / "unwrap" / "_batches")
+    timing = pd.read_parquet(out / "unwrap" / "_timings")
+    assert len(batches) and (batches.islands >= 1).all() and set(batches.iterations) <= {10, 20, 40, 80, 160, 320, 640}
+    # per-island times are shares of the calls: they add up to the calls' time
+    assert timing.call_seconds.sum() == pytest.approx(batches.call_seconds.sum())
+    assert set(timing.row_id) == set(got.index)
+
+
+def test_the_batch_key_at_false_leaves_old_fingerprints_alone(small_cfg):
+    cfg = copy.deepcopy(small_cfg)
+    old = copy.deepcopy(cfg)
+    del old["unwrap"]["batch"]  # a config from before the key existed
+    assert runner._plan(cfg, ["s0"]) == runner._plan(old, ["s0"])
+    cfg["unwrap"]["batch"] = True
+    assert runner._plan(cfg, ["s0"])["unwrap"] != runner._plan(old, ["s0"])["unwrap"]
+    assert runner._plan(cfg, ["s0"])["filter"] == runner._plan(old, ["s0"])["filter"]
