@@ -57,9 +57,7 @@ class Unwrap(Stage):
             t0 = time.perf_counter()
             try:
                 res = unwrap_chart(V, F, c["backend"], c["iterations"], c["tolerance"], c["first_round"])
-            except UnwrapError as exc:
-                res = exc
-            except Exception as exc:  # a solver crash on one island must not stop the shard
+            except Exception as exc:  # an UnwrapError, or a solver crash that must not stop the shard
                 res = exc
             row, call = _row(r, c["backend"], res)
             rows.append(row)
@@ -75,7 +73,7 @@ class Unwrap(Stage):
             results, calls = [exc] * len(charts), []
         faces = [len(F) for _, F in charts]
         rows, timings = [], []
-        for r, res, m in zip(records, results, faces):
+        for r, res in zip(records, results):
             row, call = _row(r, "blender", res)
             rows.append(row)
             timings.append({"row_id": r["island_id"], "call_seconds": call, "seconds": 0.0})
