@@ -883,12 +883,14 @@ def load_object(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
             quiet = _QUIET_IMAGES if fmt == "dae" else None
             try:
                 if quiet:  # trimesh logs a traceback for every image the resolver does not read
-                    logging.getLogger("trimesh").addFilter(quiet)
+                    for name in _TRIMESH_LOGGERS:
+                        logging.getLogger(name).addFilter(quiet)
                 scene = trimesh.load(io.BytesIO(text), file_type=load_fmt, force="scene", process=False,
                                      resolver=resolver)
             finally:
                 if quiet:
-                    logging.getLogger("trimesh").removeFilter(quiet)
+                    for name in _TRIMESH_LOGGERS:
+                        logging.getLogger(name).removeFilter(quiet)
     except MeshError:
         raise
     except IndexError as exc:  # trimesh indexes vertex arrays with the file's face indices
@@ -920,6 +922,8 @@ def _quiet_images(record: logging.LogRecord) -> bool:
 
 
 _QUIET_IMAGES = _quiet_images
+#: trimesh logs through ``trimesh.util``'s logger; a filter on a parent logger does not see a child's records
+_TRIMESH_LOGGERS = ("trimesh", "trimesh.util")
 
 
 def _NoFiles():

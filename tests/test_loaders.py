@@ -65,3 +65,20 @@ def test_limits_are_enforced_before_parsing(tmp_path):
         load_object(tmp_path / "x.fbx")
     with pytest.raises(MeshError, match="missing_file"):
         load_object(tmp_path / "nope.glb")
+
+
+def test_collada_images_that_are_not_read_log_nothing(data, caplog):
+    """A COLLADA file naming textures (the PR2 arm names a base texture and a bumpmap): the images are
+    not read, and trimesh's "unable to load" tracebacks (logged through ``trimesh.util``'s logger, a
+    child of ``trimesh``) are filtered; other records still pass."""
+    import logging
+
+    path = data / "artist" / "realistic" / "osrf+gazebo_models" / "pr2" / "meshes" / "shoulder_v0" / "shoulder_pan.dae"
+    if not path.is_file():
+        pytest.skip(f"{path} is not in this data root")
+    assert b"<bump" in path.read_bytes()
+    with caplog.at_level(logging.DEBUG):
+        prims = load_object(path, "dae")
+    assert prims and all(p.has_uv for p in prims)
+    messages = [r.getMessage() for r in caplog.records]
+    assert not [m for m in messages if m.startswith(("unable to load", "failed to load"))], messages
