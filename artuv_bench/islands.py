@@ -121,3 +121,44 @@ def topology(F: np.ndarray, n_vertices: int) -> dict:
         loops = connected_components(g, directed=False)[0]
     return {"boundary_loops": int(loops), "euler": int(len(used) - len(edges) + len(F)),
             "nonmanifold_edges": int((counts > 2).sum())}
+
+
+def topology_many(faces: list[np.ndarray], n_vertices: list[int]) -> list[dict]:
+    """:func:`topology` of many meshes at once (the islands of a primitive): equal, key for key.
+
+    The meshes are stacked with their vertex ids offset, so their edges stay apart; one edge
+    count, one boundary graph and one connected-components call replace one per mesh.
+    """
+    n = len(faces)
+    if n == 0:
+        return []
+    nf = np.array([len(F) for F in faces], dtype=np.int64)
+    nv = np.asarray(n_vertices, dtype=np.int64)
+    offset = np.concatenate([[0], np.cumsum(nv)[:-1]])
+    owner_f = np.repeat(np.arange(n), nf)
+    if nf.sum() == 0:
+        return [{"boundary_loops": 0, "euler": int(v), "nonmanifold_edges": 0} for v in nv]
+    F = np.concatenate([np.asarray(f, dtype=np.int64).reshape(-1, 3) for f in faces]) + offset[owner_f, None]
+    vert_owner = np.repeat(np.arange(n), nv)
+    edges, counts = edge_counts(F)
+    edge_owner = vert_owner[edges[:, 0]]
+    used = np.bincount(vert_owner[np.unique(F)], minlength=n)
+    n_edges = np.bincount(edge_owner, minlength=n)
+    nonmanifold = np.bincount(edge_owner[counts > 2], minlength=n)
+    loops = np.zeros(n, dtype=np.int64)
+    b = edges[counts == 1]
+    if len(b):
+        verts, local = np.unique(b, return_inverse=True)
+        local = local.reshape(-1, 2)
+        g = coo_matrix((np.ones(len(b)), (local[:, 0], local[:, 1])), shape=(len(verts),) * 2)
+        _, comp = connected_components(g, directed=False)
+        first = np.unique(comp, return_index=True)[1]   # one vertex per boundary loop
+        loops = np.bincount(vert_owner[verts[first]], minlength=n)
+    out = []
+    for i in range(n):
+        if nf[i] == 0:
+            out.append({"boundary_loops": 0, "euler": int(nv[i]), "nonmanifold_edges": 0})
+        else:
+            out.append({"boundary_loops": int(loops[i]), "euler": int(used[i] - n_edges[i] + nf[i]),
+                        "nonmanifold_edges": int(nonmanifold[i])})
+    return out

@@ -84,3 +84,26 @@ def test_topology_of_annulus_and_closed_surface():
     assert t["boundary_loops"] == 2 and t["euler"] == 0
     tet = np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]])
     assert topology(tet, 4) == {"boundary_loops": 0, "euler": 2, "nonmanifold_edges": 0}
+
+
+def test_topology_many_equals_topology_one_by_one():
+    """The stacked computation of the split stage against :func:`topology` per mesh: annulus (2 loops),
+    closed tetrahedron (0 loops), a "book" of three faces on one edge (non-manifold), a mesh with an
+    unused vertex, an empty mesh, and the islands of the built-in shapes."""
+    from artuv_bench.islands import topology_many
+
+    P, F = grid(4)
+    keep = np.ones(len(F), bool)
+    keep[[i for i, f in enumerate(F) if np.allclose(P[f].mean(0), [0.5, 0.5], atol=0.2)]] = False
+    meshes = [(F[keep], len(P)),
+              (np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]]), 4),
+              (np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4]]), 5),
+              (np.array([[0, 1, 2]]), 4),
+              (np.zeros((0, 3), dtype=np.int64), 3)]
+    for shape in (cube_six_islands(), cylinder_three_islands(12), mirrored_pair(), bent_strip()):
+        meshes += [(isl.F, len(isl.V)) for isl in split_islands(shape)]
+    got = topology_many([m[0] for m in meshes], [m[1] for m in meshes])
+    want = [topology(*m) for m in meshes]
+    assert got == want
+    assert want[2]["nonmanifold_edges"] == 1 and want[0]["boundary_loops"] == 2 and want[1]["boundary_loops"] == 0
+    assert topology_many([], []) == []

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..geometry import triangle_areas_3d, signed_areas_2d
-from ..islands import Island, split_islands, topology
+from ..islands import Island, split_islands, topology, topology_many
 from ..loaders import load_object
 from ..mesh import MeshError
 from . import parsed
@@ -37,9 +37,11 @@ def island_id(object_id: str, primitive: int, island: int) -> str:
     return f"{object_id}#p{primitive}i{island}" if island >= 0 else f"{object_id}#p{primitive}"
 
 
-def island_row(object_id: str, primitive: int, primitive_name: str, k: int, isl: Island) -> dict:
-    """The split table's row for one island (counts, areas, topology, compact mesh)."""
-    topo = topology(isl.F, len(isl.V))
+def island_row(object_id: str, primitive: int, primitive_name: str, k: int, isl: Island,
+               topo: dict | None = None) -> dict:
+    """The split table's row for one island (counts, areas, topology, compact mesh); ``topo``: its
+    :func:`topology`, when computed for many islands at once (:func:`topology_many`)."""
+    topo = topology(isl.F, len(isl.V)) if topo is None else topo
     su = signed_areas_2d(isl.UV, isl.F)
     return {
         "island_id": island_id(object_id, primitive, k), "object_id": object_id, "primitive": primitive,
@@ -96,6 +98,8 @@ class Split(Stage):
                                  "primitive_name": prim.name, "island": -1, **empty,
                                  **status("primitive_without_uv", "this primitive has no texture coordinates")})
                     continue
-                for k, isl in enumerate(split_islands(prim, cs["weld_tolerance"], cs["uv_tolerance"])):
-                    rows.append(island_row(oid, p, prim.name, k, isl))
+                islands = split_islands(prim, cs["weld_tolerance"], cs["uv_tolerance"])
+                topos = topology_many([isl.F for isl in islands], [len(isl.V) for isl in islands])
+                for k, (isl, topo) in enumerate(zip(islands, topos)):
+                    rows.append(island_row(oid, p, prim.name, k, isl, topo))
         return StageResult(rows)
