@@ -146,12 +146,12 @@ def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
 
 def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
     """Metrics of one result: on the layout as returned, except :data:`PACKED` (on the packed layout)."""
-    from .metrics import compute_metrics
+    from .metrics import Surface, compute_metrics
 
-    values = compute_metrics(raw, names=list(METRICS))
+    surface = Surface(raw.V, raw.F) if packed.V is raw.V and packed.F is raw.F else None  # welded once for both
+    values = compute_metrics(raw, names=[n for n in METRICS if n != "distortion"], surface=surface)
     values["utilization_as_returned"] = values.pop("utilization")
-    values.pop("distortion")
-    values.update(compute_metrics(packed, names=list(PACKED)))
+    values.update(compute_metrics(packed, names=list(PACKED), surface=surface))
     if artist is not None and seams is not None:
         (values["ssim_artist"], values["l1_artist"], values["ssim_artist_oriented"],
          values["ssim_artist_placed"]) = artist_similarity(artist, raw, seams)

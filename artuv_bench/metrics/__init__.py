@@ -32,6 +32,7 @@ Importing this package imports numpy only; nothing is computed or written.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Iterable
 
 import numpy as np
@@ -97,23 +98,99 @@ METRICS: dict[str, MetricInfo] = dict([
 ])
 
 
+class Surface:
+    """The 3D terms of a mesh that every layout of it shares, each computed once, on first use:
+    ``X (m, 3, 3)`` corner positions, ``area (m,)`` 3D face areas and ``pos_id (m, 3) int64``
+    exactly welded vertex ids.  Pass one to :func:`compute_metrics` for several layouts of the
+    same ``V``, ``F`` (the layout as returned and the packed one) to weld and measure once.
+    """
+
+    def __init__(self, V: np.ndarray, F: np.ndarray):
+        self.V, self.F = V, F
+
+    @cached_property
+    def X(self) -> np.ndarray:
+        return self.V[self.F]
+
+    @cached_property
+    def area(self) -> np.ndarray:
+        X = self.X
+        return 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1)
+
+    @cached_property
+    def pos_id(self) -> np.ndarray:
+        from ..geometry import weld
+        return weld(self.V)[0][self.F]
+
+
+class _Layout:
+    """The intermediate arrays of one layout, each computed once, on first use (so a metric
+    subset computes only what it reads)."""
+
+    def __init__(self, mesh, surface: Surface, islands):
+        self.surface, self.UV, self.FUV = surface, mesh.UV, mesh.FUV
+        self._given = islands
+
+    @cached_property
+    def U(self) -> np.ndarray:
+        return self.UV[self.FUV]
+
+    @cached_property
+    def jacobians(self):
+        from .jacobian import face_jacobians
+        return face_jacobians(self.surface.X, self.U)
+
+    @cached_property
+    def sv(self):
+        from .jacobian import singular_values
+        return singular_values(self.jacobians[0])
+
+    @cached_property
+    def keys(self):
+        from . import seams as S
+        Uf = np.where(np.isfinite(self.U), self.U, 0.0)  # the half-edge keys need finite UVs
+        return S.halfedge_keys(self.surface.pos_id, Uf, uvid=self.uvid if self.finite.all() else None)
+
+    @cached_property
+    def finite(self) -> np.ndarray:
+        return np.isfinite(self.U).all(axis=(1, 2))
+
+    @cached_property
+    def uvid(self) -> np.ndarray:
+        """:func:`.seams.corner_uv_ids` of the corner UVs (used when they are all finite)."""
+        from . import seams as S
+        return S.corner_uv_ids(self.U)
+
+    @cached_property
+    def islands(self) -> np.ndarray:
+        from . import seams as S
+        islands = S.island_labels(self.keys[1]) if self._given is None else self._given  # == face_island_labels
+        return np.unique(np.asarray(islands), return_inverse=True)[1].reshape(-1)  # dense 0..C-1
+
+    @cached_property
+    def pairs(self):
+        from . import overlap_metrics as O
+        return O.uv_overlap_pairs(self.UV, self.FUV)
+
+
 def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = DEFAULT_TEXELS,
-                    names: Iterable[str] | None = None) -> dict[str, float]:
+                    names: Iterable[str] | None = None, surface: Surface | None = None) -> dict[str, float]:
     """Every metric of :data:`METRICS` (or only ``names``) for one mesh with corner UVs.
 
     ``islands : (m,) int`` face island labels; computed when not given.  Values are
     NaN where undefined (no UVs, no valid faces, zero UV area).  ``texels`` is the
     UV unit of ``distortion`` only.  The overlap and utilization metrics share
-    one exact pairwise triangle intersection (shapely STRtree), by far the
-    slowest part; ``names`` without them skips it.
+    one exact pairwise triangle intersection (:func:`.overlap_metrics.uv_overlap_pairs`),
+    by far the slowest part; ``names`` without them skips it, and every other
+    intermediate (welding, half-edge keys, islands, chart rectangles) is computed
+    only when a requested metric reads it.  ``surface``: a :class:`Surface` of
+    ``mesh.V``, ``mesh.F`` shared with other layouts of the same mesh.
     """
-    from ..geometry import weld
     from . import distortion as D
     from . import neatness as N
     from . import overlap_metrics as O
     from . import packing as P
     from . import seams as S
-    from .jacobian import face_jacobians, singular_values
 
     wanted = list(METRICS) if names is None else list(names)
     unknown = [n for n in wanted if n not in METRICS]
@@ -122,65 +199,62 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     out = {n: float("nan") for n in wanted}
     if mesh.UV is None or len(mesh.UV) == 0 or len(mesh.F) == 0:
         return out
-    fam = {METRICS[n].family for n in wanted}
-    V, F, UV, FUV = mesh.V, mesh.F, mesh.UV, mesh.FUV
-    X, U = V[F], UV[FUV]
-    J, valid = face_jacobians(X, U)
-    s1, s2, det = singular_values(J)
-    area = 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1)
-    need_pos = bool(fam & {"seams", "neatness"}) or islands is None
-    pos_id = weld(V)[0][F] if need_pos else None
-    keys = None
-    if pos_id is not None:
-        Uf = np.where(np.isfinite(U), U, 0.0)  # the half-edge keys need finite UVs
-        keys = S.halfedge_keys(pos_id, Uf)
-    if islands is None:
-        islands = S.island_labels(keys[1])  # == islands.face_island_labels(pos_id, Uf), cheaper
-    islands = np.unique(np.asarray(islands), return_inverse=True)[1].reshape(-1)  # dense 0..C-1
+    if surface is None:
+        surface = Surface(mesh.V, mesh.F)
+    elif surface.V is not mesh.V or surface.F is not mesh.F:
+        raise ValueError("surface is not of this mesh's V and F")
+    want = set(wanted)
+    L = _Layout(mesh, surface, islands)
+    UV, FUV, area = mesh.UV, mesh.FUV, surface.area
     vals: dict[str, float] = {}
 
-    if "distortion" in fam:
-        vals.update(
-            distortion=D.distortion(s1, s2, area, valid, texels),
-            distortion_scale_free=D.distortion_scale_free(s1, s2, area, valid),
-            conformal=D.conformal(s1, s2, area, valid),
-            mips=D.mips(s1, s2, area, valid),
-            symmetric_dirichlet=D.symmetric_dirichlet(s1, s2, area, valid),
-            area_distortion_log=D.area_distortion_log(s1, s2, area, valid),
-            area_distortion_partuv=D.area_distortion_partuv(s1, s2, area, valid, islands),
-            stretch_l2=D.stretch_l2(s1, s2, area, valid),
-            stretch_linf=D.stretch_linf(s1, s2, area, valid),
-            angular_partuv=D.angular_partuv(J, area, valid),
-            degenerate_uv_pct=D.degenerate_uv_pct(s1, s2, valid),
-        )
-    if "overlap" in fam or "packing" in fam:
-        pairs = O.uv_overlap_pairs(UV, FUV)
-        if "overlap" in fam:
-            degenerate = D.uv_degenerate(s1, s2)
-            vals.update(
-                flipped_pct=O.flipped_pct(det, area, valid, degenerate, islands),
-                flipped_pct_raw=O.flipped_pct_raw(det, valid, degenerate),
-                overlap_pct=O.overlap_pct(UV, FUV, pairs=pairs),
-                overlap_stacked_pct=O.overlap_stacked_pct(UV, FUV, pairs=pairs),
-                overlap_pct_within=O.overlap_pct_within(UV, FUV, islands, pairs=pairs),
-            )
-        if "packing" in fam:
-            vals["utilization"] = P.utilization(UV, FUV, pairs=pairs)
-    if "seams" in fam:
-        vals.update(fragments=S.fragments(islands),
-                    seam_length=S.seam_length(X, *keys, area_total=float(area.sum())))
-    if "neatness" in fam:
-        rects = N.chart_rectangles(U, islands)
-        vals.update(boundary_axis_alignment=N.boundary_axis_alignment(pos_id, U, islands, keys=keys, rects=rects),
-                    boundary_axis_alignment_uv=N.boundary_axis_alignment(
-                        pos_id, U, islands, keys=keys, rects=(np.zeros_like(rects[0]),) + tuple(rects[1:])),
-                    rectangularity=N.rectangularity(U, islands, rects=rects))
+    def put(name: str, fn) -> None:
+        if name in want:
+            vals[name] = fn()
+
+    if want & {n for n, m in METRICS.items() if m.family == "distortion"}:
+        J, valid = L.jacobians
+        s1, s2, _ = L.sv
+        put("distortion", lambda: D.distortion(s1, s2, area, valid, texels))
+        put("distortion_scale_free", lambda: D.distortion_scale_free(s1, s2, area, valid))
+        put("conformal", lambda: D.conformal(s1, s2, area, valid))
+        put("mips", lambda: D.mips(s1, s2, area, valid))
+        put("symmetric_dirichlet", lambda: D.symmetric_dirichlet(s1, s2, area, valid))
+        put("area_distortion_log", lambda: D.area_distortion_log(s1, s2, area, valid))
+        put("area_distortion_partuv", lambda: D.area_distortion_partuv(s1, s2, area, valid, L.islands))
+        put("stretch_l2", lambda: D.stretch_l2(s1, s2, area, valid))
+        put("stretch_linf", lambda: D.stretch_linf(s1, s2, area, valid))
+        put("angular_partuv", lambda: D.angular_partuv(J, area, valid))
+        put("degenerate_uv_pct", lambda: D.degenerate_uv_pct(s1, s2, valid))
+    if want & {"flipped_pct", "flipped_pct_raw"}:
+        valid = L.jacobians[1]
+        s1, s2, det = L.sv
+        degenerate = D.uv_degenerate(s1, s2)
+        put("flipped_pct", lambda: O.flipped_pct(det, area, valid, degenerate, L.islands))
+        put("flipped_pct_raw", lambda: O.flipped_pct_raw(det, valid, degenerate))
+    put("overlap_pct", lambda: O.overlap_pct(UV, FUV, pairs=L.pairs))
+    put("overlap_stacked_pct", lambda: O.overlap_stacked_pct(UV, FUV, pairs=L.pairs))
+    put("overlap_pct_within", lambda: O.overlap_pct_within(UV, FUV, L.islands, pairs=L.pairs))
+    put("utilization", lambda: P.utilization(UV, FUV, pairs=L.pairs))
+    put("fragments", lambda: S.fragments(L.islands))
+    put("seam_length", lambda: S.seam_length(surface.X, *L.keys, area_total=float(area.sum())))
+    if want & {"boundary_axis_alignment", "boundary_axis_alignment_uv", "rectangularity"}:
+        uvid = L.uvid if L.finite.all() else None
+        rects = N.chart_rectangles(L.U, L.islands, uvid=uvid)
+        if want & {"boundary_axis_alignment", "boundary_axis_alignment_uv"}:
+            edges = N.boundary_edges(surface.pos_id, L.U, L.islands, keys=L.keys)
+            put("boundary_axis_alignment", lambda: N.boundary_axis_alignment(
+                surface.pos_id, L.U, L.islands, keys=L.keys, rects=rects, edges=edges))
+            put("boundary_axis_alignment_uv", lambda: N.boundary_axis_alignment(
+                surface.pos_id, L.U, L.islands, keys=L.keys, rects=(np.zeros_like(rects[0]),) + tuple(rects[1:]),
+                edges=edges))
+        put("rectangularity", lambda: N.rectangularity(L.U, L.islands, rects=rects))
     for n in wanted:
         out[n] = float(vals[n])
     return out
 
 
-__all__ = ["METRICS", "MetricInfo", "compute_metrics", "SIGMA_EPS", "PARTUV_AREA_CLIP", "AXIS_TOL_DEG",
+__all__ = ["METRICS", "MetricInfo", "Surface", "compute_metrics", "SIGMA_EPS", "PARTUV_AREA_CLIP", "AXIS_TOL_DEG",
            "OVERLAP_REL_TOL", "DEFAULT_TEXELS"]
 
 

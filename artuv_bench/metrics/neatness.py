@@ -25,14 +25,16 @@ def _finite(corner_uv: np.ndarray) -> np.ndarray:
     return np.isfinite(corner_uv).all(axis=(1, 2))
 
 
-def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
+                     uvid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per chart ``c`` (labels ``0..C-1``): ``(angle (C,), rect_area (C,), uv_area (C,))``.
 
     ``corner_uv : (m, 3, 2)``, ``labels : (m,) int``.  ``angle`` (radians) is the
     direction of one side of the chart's minimum-area bounding rectangle
     (defined modulo pi/2); ``rect_area`` is that rectangle's area (0 for
     collinear or single-point charts); ``uv_area`` the sum of unsigned UV face
-    areas.  Faces with non-finite UVs are left out.
+    areas.  Faces with non-finite UVs are left out.  ``uvid``: :func:`.seams.corner_uv_ids`
+    of ``corner_uv`` when the caller has it (all corners finite).
     """
     import shapely
 
@@ -46,7 +48,7 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray) -> tuple[np.ndar
     e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
     uv_area = np.bincount(lab, 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]), minlength=C)
     # each chart's distinct UV points, sorted by chart (shapely wants grouped indices)
-    uvid = corner_uv_ids(T).reshape(-1)
+    uvid = (corner_uv_ids(T) if uvid is None or not ok.all() else uvid).reshape(-1)
     k = int(uvid.max()) + 1
     key = np.unique(np.repeat(lab, 3) * k + uvid)
     chart = key // k
@@ -81,9 +83,25 @@ def rectangularity(corner_uv: np.ndarray, labels: np.ndarray, rects: tuple | Non
     return _chart_mean(ratio, uv_area, live)
 
 
+def boundary_edges(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
+                   keys: tuple | None = None) -> tuple[np.ndarray, ...]:
+    """The UV boundary half-edges of every chart, what :func:`boundary_axis_alignment` measures
+    whatever the reference directions: ``(chart (3m,) int64, boundary (3m,) bool, phi (3m,),
+    length (3m,))``, half-edge ``3 f + e`` being edge ``e`` of face ``f`` (``phi``: its UV
+    direction in radians).  Arguments as :func:`boundary_axis_alignment`'s.
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    ok = _finite(corner_uv)
+    cuv = np.where(ok[:, None, None], corner_uv, 0.0)
+    _, edgeuv = halfedge_keys(pos_id, cuv) if keys is None else keys
+    boundary = uv_boundary(edgeuv) & np.repeat(ok, 3)
+    d = (cuv[:, [1, 2, 0]] - cuv).reshape(-1, 2)
+    return np.repeat(labels, 3), boundary, np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
+
+
 def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
                             keys: tuple | None = None, rects: tuple | None = None,
-                            tol_deg: float = AXIS_TOL_DEG) -> float:
+                            tol_deg: float = AXIS_TOL_DEG, edges: tuple | None = None) -> float:
     """UV-area-weighted mean over charts of the aligned share of UV boundary length.
 
     ``pos_id : (m, 3) int`` welded vertex ids (boundary edges are found as in
@@ -91,21 +109,15 @@ def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: n
     edge of direction ``phi`` in a chart whose rectangle has direction ``theta``
     is aligned when ``(phi - theta) mod 90 deg`` is within ``tol_deg`` of 0 or 90.
     ``keys`` from :func:`.seams.halfedge_keys`, ``rects`` from
-    :func:`chart_rectangles`, computed when not given.
+    :func:`chart_rectangles`, ``edges`` from :func:`boundary_edges`, computed when not given.
     """
-    labels = np.asarray(labels, dtype=np.int64)
     ok = _finite(corner_uv)
     if not ok.any():
         return float("nan")
-    cuv = np.where(ok[:, None, None], corner_uv, 0.0)
     angle, rect, uv_area = chart_rectangles(corner_uv, labels) if rects is None else rects
-    _, edgeuv = halfedge_keys(pos_id, cuv) if keys is None else keys
-    boundary = uv_boundary(edgeuv) & np.repeat(ok, 3)
-    d = (cuv[:, [1, 2, 0]] - cuv).reshape(-1, 2)
-    length = np.hypot(d[:, 0], d[:, 1])
-    chart = np.repeat(labels, 3)
+    chart, boundary, phi, length = boundary_edges(pos_id, corner_uv, labels, keys=keys) if edges is None else edges
     half = np.pi / 2
-    delta = np.mod(np.arctan2(d[:, 1], d[:, 0]) - angle[chart], half)
+    delta = np.mod(phi - angle[chart], half)
     aligned = np.minimum(delta, half - delta) <= np.deg2rad(tol_deg)
     C = len(angle)
     total = np.bincount(chart, np.where(boundary, length, 0.0), minlength=C)

@@ -24,15 +24,17 @@ def corner_uv_ids(corner_uv: np.ndarray) -> np.ndarray:
     return uvid.reshape(-1, 3).astype(np.int64)
 
 
-def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray,
+                  uvid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``pos_id : (m, 3) int`` welded vertex ids, ``corner_uv : (m, 3, 2)`` ->
     ``(edge3d (3m,) int64, edgeuv (3m,) int64)``: dense ids of every half-edge's 3D key
-    and UV key, half-edge ``3 f + e`` being edge ``e`` of face ``f``.
+    and UV key, half-edge ``3 f + e`` being edge ``e`` of face ``f``.  ``uvid``:
+    :func:`corner_uv_ids` of ``corner_uv`` when the caller has it.
     """
     m = len(pos_id)
     a = pos_id[:, [0, 1, 2]].reshape(-1).astype(np.int64)
     b = pos_id[:, [1, 2, 0]].reshape(-1).astype(np.int64)
-    uvid = corner_uv_ids(corner_uv)
+    uvid = corner_uv_ids(corner_uv) if uvid is None else uvid
     ua, ub = uvid[:, [0, 1, 2]].reshape(-1), uvid[:, [1, 2, 0]].reshape(-1)
     swap = a > b
     lo, hi = np.where(swap, b, a), np.where(swap, a, b)
