@@ -148,10 +148,11 @@ def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, flo
     """Metrics of one result: on the layout as returned, except :data:`PACKED` (on the packed layout)."""
     from .metrics import Surface, compute_metrics
 
-    surface = Surface(raw.V, raw.F) if packed.V is raw.V and packed.F is raw.F else None  # welded once for both
+    surface = Surface(raw.V, raw.F)  # the 3D terms, once for both layouts
     values = compute_metrics(raw, names=[n for n in METRICS if n != "distortion"], surface=surface)
     values["utilization_as_returned"] = values.pop("utilization")
-    values.update(compute_metrics(packed, names=list(PACKED), surface=surface))
+    values.update(compute_metrics(packed, names=list(PACKED),
+                                  surface=surface if surface.matches(packed.V, packed.F) else None))
     if artist is not None and seams is not None:
         (values["ssim_artist"], values["l1_artist"], values["ssim_artist_oriented"],
          values["ssim_artist_placed"]) = artist_similarity(artist, raw, seams)

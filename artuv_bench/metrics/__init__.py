@@ -108,14 +108,25 @@ class Surface:
     def __init__(self, V: np.ndarray, F: np.ndarray):
         self.V, self.F = V, F
 
+    def matches(self, V: np.ndarray, F: np.ndarray) -> bool:
+        """Whether ``V``, ``F`` are this surface's arrays or bit-for-bit equal to them."""
+        def same(a, b):
+            return a is b or (a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes())
+        return same(self.V, V) and same(self.F, F)
+
     @cached_property
     def X(self) -> np.ndarray:
         return self.V[self.F]
 
     @cached_property
+    def frames(self) -> tuple:
+        """:func:`.jacobian.triangle_frames` of ``X``."""
+        from .jacobian import triangle_frames
+        return triangle_frames(self.X)
+
+    @cached_property
     def area(self) -> np.ndarray:
-        X = self.X
-        return 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1)
+        return 0.5 * self.frames[3]
 
     @cached_property
     def pos_id(self) -> np.ndarray:
@@ -138,7 +149,7 @@ class _Layout:
     @cached_property
     def jacobians(self):
         from .jacobian import face_jacobians
-        return face_jacobians(self.surface.X, self.U)
+        return face_jacobians(self.surface.X, self.U, frames=self.surface.frames)
 
     @cached_property
     def sv(self):
@@ -159,7 +170,7 @@ class _Layout:
     def uvid(self) -> np.ndarray:
         """:func:`.seams.corner_uv_ids` of the corner UVs (used when they are all finite)."""
         from . import seams as S
-        return S.corner_uv_ids(self.U)
+        return S.indexed_uv_ids(self.UV, self.FUV)
 
     @cached_property
     def islands(self) -> np.ndarray:
@@ -201,7 +212,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
         return out
     if surface is None:
         surface = Surface(mesh.V, mesh.F)
-    elif surface.V is not mesh.V or surface.F is not mesh.F:
+    elif not surface.matches(mesh.V, mesh.F):
         raise ValueError("surface is not of this mesh's V and F")
     want = set(wanted)
     L = _Layout(mesh, surface, islands)

@@ -17,30 +17,43 @@ import numpy as np
 from ..geometry import AREA_EPS
 
 
-def face_jacobians(X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def triangle_frames(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The 3D half of :func:`face_jacobians`, shared by every layout of a mesh.
+
+    ``X : (m, 3, 3) float64`` corner positions -> ``(a, b, c, twice_area, ok)``, each ``(m,)``:
+    the local frame coordinates ``x2 -> (a, 0)``, ``x3 -> (b, c)`` (module docstring), twice
+    the face area, and whether the 3D triangle is finite and not degenerate.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    e1, e2 = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
+    a = np.linalg.norm(e1, axis=1)
+    twice_area = np.linalg.norm(np.cross(e1, e2), axis=1)
+    longest2 = np.maximum(np.maximum(a * a, (e2 * e2).sum(1)), ((X[:, 2] - X[:, 1]) ** 2).sum(1))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        b = (e1 * e2).sum(1) / a          # x3's coordinate along t1
+        c = twice_area / a                # x3's height over the edge x1x2
+    ok = np.isfinite(X).all(axis=(1, 2)) & (twice_area > AREA_EPS * longest2) & (longest2 > 0)
+    return a, b, c, twice_area, ok
+
+
+def face_jacobians(X: np.ndarray, U: np.ndarray, frames: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Jacobians of the 3D->UV map.
 
     ``X : (m, 3, 3) float64`` corner positions, ``U : (m, 3, 2) float64`` corner UVs
     -> ``J (m, 2, 2) float64`` (``J[f] @ d3`` maps a tangent vector in the local
     frame to UV) and ``valid (m,) bool``: the 3D triangle is not degenerate
     (``2A > AREA_EPS * longest_edge^2``) and all of ``X[f]``, ``U[f]``, ``J[f]``
-    are finite.  Invalid faces get NaN Jacobians.
+    are finite.  Invalid faces get NaN Jacobians.  ``frames``: :func:`triangle_frames`
+    of ``X`` when the caller has it.
     """
-    X = np.asarray(X, dtype=np.float64)
+    a, b, c, _, ok = triangle_frames(X) if frames is None else frames
     U = np.asarray(U, dtype=np.float64)
-    e1, e2 = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
-    a = np.linalg.norm(e1, axis=1)
-    twice_area = np.linalg.norm(np.cross(e1, e2), axis=1)
-    longest2 = np.max([a * a, (e2 * e2).sum(1), ((X[:, 2] - X[:, 1]) ** 2).sum(1)], axis=0)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        b = (e1 * e2).sum(1) / a          # x3's coordinate along t1
-        c = twice_area / a                # x3's height over the edge x1x2
         d = U[:, 1:] - U[:, :1]           # (m, 2 edges, 2 uv)
-        J = np.empty((len(X), 2, 2))
+        J = np.empty((len(U), 2, 2))
         J[:, :, 0] = d[:, 0] / a[:, None]
         J[:, :, 1] = (d[:, 1] - d[:, 0] * (b / a)[:, None]) / c[:, None]
-    valid = (np.isfinite(X).all(axis=(1, 2)) & np.isfinite(U).all(axis=(1, 2))
-             & (twice_area > AREA_EPS * longest2) & (longest2 > 0))
+    valid = ok & np.isfinite(U).all(axis=(1, 2))
     valid &= np.isfinite(J).all(axis=(1, 2))
     J[~valid] = np.nan
     return J, valid

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .definitions import AXIS_TOL_DEG
-from .seams import corner_uv_ids, halfedge_keys, uv_boundary
+from .seams import corner_uv_ids, first_index, halfedge_keys, uv_boundary
 
 
 def _finite(corner_uv: np.ndarray) -> np.ndarray:
@@ -52,10 +52,11 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
     k = int(uvid.max()) + 1
     key = np.unique(np.repeat(lab, 3) * k + uvid)
     chart = key // k
-    first = np.unique(uvid, return_index=True)[1]
+    first = first_index(uvid, k)
     pts = T.reshape(-1, 2)[first[key % k]]
     present, group = np.unique(chart, return_inverse=True)
-    env = shapely.oriented_envelope(shapely.multipoints(pts, indices=group))
+    keep = _hull_candidates(pts, group, len(present))  # the rectangle depends on the hull only
+    env = shapely.oriented_envelope(shapely.multipoints(pts[keep], indices=group[keep]))
     rect[present] = shapely.area(env)
     coords, idx = shapely.get_coordinates(env, return_index=True)
     geom, start, count = np.unique(idx, return_index=True, return_counts=True)
@@ -64,6 +65,35 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
     d[two] = coords[start[two] + 1] - coords[start[two]]
     angle[present[geom]] = np.arctan2(d[:, 1], d[:, 0])
     return angle, rect, uv_area
+
+
+#: relative margin of :func:`_hull_candidates`: a point closer than this (times the chart's squared
+#: extent) to the inner quadrilateral's boundary is kept, so float rounding never drops a hull vertex
+_HULL_MARGIN = 1e-9
+
+
+def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
+    """``(p,) bool``: the points of ``pts : (p, 2)`` (grouped by ``group : (p,)`` sorted, ``0..n-1``) that may lie
+    on their group's convex hull: all but those strictly inside the quadrilateral of the group's extreme
+    points in x and y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull."""
+    x, y = pts[:, 0], pts[:, 1]
+    start = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+
+    def extreme(v, reduce):
+        best = reduce.reduceat(v, start)
+        idx = np.flatnonzero(v == best[group])  # sorted, so each group's first is where the group changes
+        g = group[idx]
+        return pts[idx[np.r_[True, g[1:] != g[:-1]]]]
+
+    quad = [extreme(x, np.minimum), extreme(y, np.minimum), extreme(x, np.maximum), extreme(y, np.maximum)]
+    span = np.maximum(np.maximum.reduceat(x, start) - np.minimum.reduceat(x, start),
+                      np.maximum.reduceat(y, start) - np.minimum.reduceat(y, start))
+    tol = (_HULL_MARGIN * span * span)[group]
+    inside = np.ones(len(pts), dtype=bool)
+    for a, b in zip(quad, quad[1:] + quad[:1]):  # counter-clockwise: left, bottom, right, top
+        A, B = a[group], b[group]
+        inside &= (B[:, 0] - A[:, 0]) * (y - A[:, 1]) - (B[:, 1] - A[:, 1]) * (x - A[:, 0]) > tol
+    return ~inside
 
 
 def _chart_mean(value: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> float:

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import signed_areas_2d
-
 
 def clipped_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m,) float64``: area of each UV triangle inside ``[0, 1]^2`` (0 for non-finite faces).
@@ -28,11 +26,13 @@ def clipped_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     import shapely
 
     T = UV[F]
-    area = np.abs(signed_areas_2d(UV, F))
-    finite = np.isfinite(T).all(axis=(1, 2))
-    lo, hi = T.min(axis=1), T.max(axis=1)
-    inside = finite & (lo >= 0).all(axis=1) & (hi <= 1).all(axis=1)
-    outside = ~finite | (hi <= 0).any(axis=1) | (lo >= 1).any(axis=1)
+    (ax, ay), (bx, by), (cx, cy) = T[:, 0].T, T[:, 1].T, T[:, 2].T
+    area = np.abs(0.5 * ((bx - ax) * (cy - ay) - (by - ay) * (cx - ax)))  # == |signed_areas_2d(UV, F)|
+    finite = np.isfinite(ax) & np.isfinite(ay) & np.isfinite(bx) & np.isfinite(by) & np.isfinite(cx) & np.isfinite(cy)
+    lox, loy = np.minimum(np.minimum(ax, bx), cx), np.minimum(np.minimum(ay, by), cy)
+    hix, hiy = np.maximum(np.maximum(ax, bx), cx), np.maximum(np.maximum(ay, by), cy)
+    inside = finite & (lox >= 0) & (loy >= 0) & (hix <= 1) & (hiy <= 1)
+    outside = ~finite | (hix <= 0) | (hiy <= 0) | (lox >= 1) | (loy >= 1)
     out = np.where(inside, area, 0.0)
     cross = np.flatnonzero(~inside & ~outside & (area > 0))
     if len(cross):

@@ -24,6 +24,28 @@ def corner_uv_ids(corner_uv: np.ndarray) -> np.ndarray:
     return uvid.reshape(-1, 3).astype(np.int64)
 
 
+def first_index(ids: np.ndarray, n: int) -> np.ndarray:
+    """``(n,) int64``: the first position in ``ids`` of each of the dense ids ``0..n-1`` (each occurs):
+    ``np.unique(ids, return_index=True)[1]`` without the sort."""
+    first = np.full(n, len(ids), dtype=np.int64)
+    np.minimum.at(first, ids, np.arange(len(ids), dtype=np.int64))
+    return first
+
+
+def indexed_uv_ids(UV: np.ndarray, FUV: np.ndarray) -> np.ndarray:
+    """:func:`corner_uv_ids` of ``UV[FUV]`` (the same ids), from the UV rows the faces use:
+    ``UV : (k, 2)`` finite, ``FUV : (m, 3) int`` -> ``(m, 3) int64``.  Corners sharing a row
+    share a UV, so only the used rows are sorted (fewer than the ``3 m`` corners)."""
+    used = np.zeros(len(UV), dtype=bool)
+    used[FUV.reshape(-1)] = True
+    rows = np.flatnonzero(used)
+    c = np.ascontiguousarray(UV[rows], dtype=np.float64) + 0.0
+    _, ids = np.unique(c.view(np.complex128).reshape(-1), return_inverse=True)
+    of_row = np.zeros(len(UV), dtype=np.int64)
+    of_row[rows] = ids.reshape(-1)
+    return of_row[FUV]
+
+
 def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray,
                   uvid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``pos_id : (m, 3) int`` welded vertex ids, ``corner_uv : (m, 3, 2)`` ->
@@ -42,8 +64,12 @@ def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray,
     n = int(max(a.max(initial=0), b.max(initial=0))) + 1
     _, edge3d = np.unique(lo * n + hi, return_inverse=True)
     k = int(uvid.max(initial=0)) + 1
-    _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
-    _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
+    E = int(edge3d.max(initial=0)) + 1
+    if E * k * k < 2 ** 62:  # one key (edge, low UV, high UV): the same dense ids as the two steps below
+        _, edgeuv = np.unique((edge3d * k + ulo) * k + uhi, return_inverse=True)
+    else:
+        _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
+        _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
     return edge3d.reshape(-1), edgeuv.reshape(-1)
 
 
@@ -79,9 +105,9 @@ def seam_edges(edge3d: np.ndarray, edgeuv: np.ndarray) -> np.ndarray:
 
     (A mesh boundary edge has one face, hence one UV key: never a seam.)
     """
-    _, rep = np.unique(edge3d, return_index=True)  # edge3d ids are dense: rep[e] is e's first half-edge
+    rep = first_index(edge3d, int(edge3d.max(initial=-1)) + 1)  # edge3d ids are dense: e's first half-edge
     # number of distinct UV keys per 3D edge: count each UV key once, at its first half-edge
-    _, first = np.unique(edgeuv, return_index=True)
+    first = first_index(edgeuv, int(edgeuv.max(initial=-1)) + 1)
     keys_per_edge = np.bincount(edge3d[first], minlength=len(rep))
     return rep[keys_per_edge >= 2]
 
