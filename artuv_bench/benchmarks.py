@@ -29,6 +29,22 @@ PROTOCOLS = ("full", "given_seams")
 SPLIT_SALT = "artuv-bench/artuv-test/v1"
 
 
+_HASHED: dict[tuple, str] = {}  # (path, size, mtime, inode) -> sha256, see file_sha256
+
+
+def file_sha256(path: str | Path) -> str:
+    """:func:`artuv_bench.store.sha256_file`, read once per process for a file whose size and
+    modification time have not changed (a custom benchmark hashes its files when it is made, and
+    its validation before an evaluation would read them all again)."""
+    from .store import sha256_file
+
+    st = Path(path).stat()
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns, st.st_ino)
+    if key not in _HASHED:
+        _HASHED[key] = sha256_file(path)
+    return _HASHED[key]
+
+
 @dataclass(frozen=True)
 class BenchmarkMesh:
     name: str
@@ -62,14 +78,12 @@ class Benchmark:
 
     def validate(self, data_root: Path | None) -> list[str]:
         """Problems with the local files (missing, wrong hash); empty when all is well."""
-        from .store import sha256_file
-
         problems = []
         for m in self.meshes:
             p = self.path(m, data_root)
             if not p.is_file():
                 problems.append(f"{m.name}: {p} is missing")
-            elif m.sha256 and sha256_file(str(p)) != m.sha256:
+            elif m.sha256 and file_sha256(p) != m.sha256:
                 problems.append(f"{m.name}: {p} does not match the pinned sha256")
         return problems
 
@@ -176,14 +190,13 @@ def excluded_objects(names) -> dict[str, str]:
 
 
 def custom(folder: str | Path, protocol: str = "full", name: str = "custom") -> Benchmark:
-    from .store import sha256_file
     from .loaders import FORMATS
     from .sources import walk_files
 
     folder = Path(folder).resolve()
     files = [p for p in walk_files(folder) if p.suffix.lower() in FORMATS and p.is_file()]  # symlinks followed
     meshes = tuple(BenchmarkMesh(p.relative_to(folder).with_suffix("").as_posix().replace("/", "__"), str(p),
-                                 sha256_file(str(p))) for p in files)
+                                 file_sha256(p)) for p in files)
     digest = hashlib.sha256("".join(m.sha256 for m in meshes).encode()).hexdigest()[:12]
     return Benchmark(name, digest, protocol, "distortion", meshes, f"meshes under {folder}",
                      packer="xatlas")

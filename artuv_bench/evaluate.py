@@ -193,7 +193,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
     (folder / "_uv").mkdir(parents=True, exist_ok=True)
     path = cfg.benchmark.path(bm, cfg.data_root)
     with tempfile.TemporaryDirectory(prefix="artuv-eval-") as tmp:
-        task = {"mesh_path": str(Path(path).resolve()), "method": cfg.method, "options": cfg.options or {},
+        task = {"mesh_path": str(Path(path).resolve()), "mesh_sha256": bm.sha256, "method": cfg.method, "options": cfg.options or {},
                 "protocol": cfg.benchmark.protocol, "seams": cfg.seams, "memory_mb": cfg.memory_mb,
                 "out": str(Path(tmp) / "result.npz"), "seam_cache": str(Path(cfg.out).resolve() / "_seams"),
                 "needs_seams": method_info.needs_seams, "default_seams": method_info.default_seams,

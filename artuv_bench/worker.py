@@ -49,8 +49,8 @@ def _cached_seams(task: dict, provider: str, mesh):
     options = dict(task.get("seam_options") or {})
     prov = get_provider(provider, **options)
     path = None
-    if cache:
-        digest = sha256_file(task["mesh_path"])
+    if cache:  # the parent validated the file against its pinned hash: no second read of it here
+        digest = task.get("mesh_sha256") or sha256_file(task["mesh_path"])
         path = Path(cache) / provider / f"{cache_key(prov, digest, options)}.npz"
         if path.is_file():
             z = np.load(path)

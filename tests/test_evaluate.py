@@ -221,3 +221,71 @@ def test_seam_providers_are_evaluated_like_methods_through_the_results_folder(fo
     written = build(tmp_path, tmp_path / "lb", report=False)
     md = written["seams"].read_text()
     assert "| 1 | xatlas | 0.0.11 | 2 / 0 |" in md and "seams:" not in written["custom"].read_text().split("## Provenance")[0]
+
+
+#: installed in every process of the evaluation below (``sitecustomize``): logs each call of the mesh
+#: loader and of the file hash, with the process id, to ``$ARTUV_TEST_READ_LOG``
+_COUNT_READS = '''
+import importlib.abc, importlib.machinery, os, sys
+
+def _wrap(module, attr, kind):
+    fn = getattr(module, attr)
+    def logged(path, *a, **kw):
+        with open(os.environ["ARTUV_TEST_READ_LOG"], "a") as fh:
+            fh.write(f"{os.getpid()} {kind} {os.path.basename(str(path))}\\n")
+        return fn(path, *a, **kw)
+    setattr(module, attr, logged)
+
+class _Finder(importlib.abc.MetaPathFinder):
+    targets = {"artuv_bench.loaders": ("load_object", "load"), "artuv_bench.store": ("sha256_file", "hash")}
+
+    def find_spec(self, name, path, target=None):
+        if name not in self.targets:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        run = spec.loader.exec_module
+        def exec_module(module):
+            run(module)
+            _wrap(module, *self.targets[name])
+        spec.loader.exec_module = exec_module
+        return spec
+
+sys.meta_path.insert(0, _Finder())
+'''
+
+
+def test_each_process_reads_each_mesh_once(folder, tmp_path):
+    """One evaluation reads a mesh file once per process: the evaluating process hashes it (the
+    custom benchmark and its validation share that read), the worker loads it (the seam cache takes
+    the validated hash instead of hashing again), the packing process loads it."""
+    import os
+    import subprocess
+    from collections import Counter
+
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(_COUNT_READS)
+    log = tmp_path / "reads.log"
+    code = textwrap.dedent(f"""
+        from pathlib import Path
+        from artuv_bench.benchmarks import custom
+        from artuv_bench.evaluate import EvalConfig, evaluate
+        for method in ("igl-lscm", "xatlas"):  # igl-lscm needs seams: the worker's seam cache is keyed by the hash
+            rec = evaluate(EvalConfig(method, custom({str(folder)!r}, protocol="given_seams"), None,
+                                      out=Path({str(tmp_path / "res")!r}) / method, timeout=120), progress=False)
+            assert rec["counts"]["ok"] == 2, rec["counts"]
+            print("EVAL", method, flush=True)
+    """)
+    env = {**os.environ, "ARTUV_TEST_READ_LOG": str(log),
+           "PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line.split() for line in log.read_text().splitlines()]
+    meshes = [r for r in rows if r[2] in ("cyl.obj", "strip.glb")]
+    per_process = Counter((pid, name) for pid, _kind, name in meshes)
+    assert per_process and max(per_process.values()) == 1, sorted(per_process.items())
+    kinds = Counter(kind for _pid, kind, _name in meshes)
+    # per mesh: 1 hash (evaluating process, both evaluations), and per evaluation 1 worker load + 1 packing load
+    assert kinds == {"hash": 2, "load": 2 * 2 * 2}, kinds
+    hashing = {pid for pid, kind, _ in meshes if kind == "hash"}
+    assert len(hashing) == 1 and not hashing & {pid for pid, kind, _ in meshes if kind == "load"}

@@ -179,6 +179,11 @@ class _Layout:
         return np.unique(np.asarray(islands), return_inverse=True)[1].reshape(-1)  # dense 0..C-1
 
     @cached_property
+    def uv_areas(self) -> np.ndarray:
+        from . import overlap_metrics as O
+        return O.uv_areas(self.UV, self.FUV)
+
+    @cached_property
     def pairs(self):
         from . import overlap_metrics as O
         return O.uv_overlap_pairs(self.UV, self.FUV)
@@ -243,10 +248,10 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
         degenerate = D.uv_degenerate(s1, s2)
         put("flipped_pct", lambda: O.flipped_pct(det, area, valid, degenerate, L.islands))
         put("flipped_pct_raw", lambda: O.flipped_pct_raw(det, valid, degenerate))
-    put("overlap_pct", lambda: O.overlap_pct(UV, FUV, pairs=L.pairs))
-    put("overlap_stacked_pct", lambda: O.overlap_stacked_pct(UV, FUV, pairs=L.pairs))
-    put("overlap_pct_within", lambda: O.overlap_pct_within(UV, FUV, L.islands, pairs=L.pairs))
-    put("utilization", lambda: P.utilization(UV, FUV, pairs=L.pairs))
+    put("overlap_pct", lambda: O.overlap_pct(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
+    put("overlap_stacked_pct", lambda: O.overlap_stacked_pct(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
+    put("overlap_pct_within", lambda: O.overlap_pct_within(UV, FUV, L.islands, pairs=L.pairs, areas=L.uv_areas))
+    put("utilization", lambda: P.utilization(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
     put("fragments", lambda: S.fragments(L.islands))
     put("seam_length", lambda: S.seam_length(surface.X, *L.keys, area_total=float(area.sum())))
     if want & {"boundary_axis_alignment", "boundary_axis_alignment_uv", "rectangularity"}:

@@ -69,8 +69,13 @@ def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL
     return ok[i], ok[j], a
 
 
-def _total_uv_area(UV, F) -> float:
-    s = np.abs(signed_areas_2d(UV, F))
+def uv_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``(m,) float64`` unsigned UV triangle areas (NaN where a UV is not finite)."""
+    return np.abs(signed_areas_2d(UV, F))
+
+
+def _total_uv_area(UV, F, areas: np.ndarray | None = None) -> float:
+    s = uv_areas(UV, F) if areas is None else areas
     return float(s[np.isfinite(s)].sum())
 
 
@@ -96,16 +101,17 @@ def _extent(UV: np.ndarray) -> float:
     return float(np.ptp(UV[ok], axis=0).max()) if ok.any() else 1.0
 
 
-def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> float:
+def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None, areas: np.ndarray | None = None) -> float:
     """% of the used UV area covered more than once (module docstring): the union of the
     pairwise intersections over the union of the triangles, x 100; in [0, 100].
 
     Triangles in no overlapping pair add their own area to the used area; only the others
     are united (shapely), so a layout without overlap costs nothing beyond the pair search.
+    ``areas`` from :func:`uv_areas`, computed when not given.
     """
     import shapely
 
-    areas = np.abs(signed_areas_2d(UV, F))
+    areas = uv_areas(UV, F) if areas is None else areas
     finite = np.isfinite(areas)
     if not areas[finite].sum() > 0:
         return float("nan")
@@ -127,21 +133,23 @@ def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> fl
     return float(min(100.0, 100.0 * twice / used)) if used > 0 else float("nan")
 
 
-def overlap_stacked_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None) -> float:
+def overlap_stacked_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None,
+                        areas: np.ndarray | None = None) -> float:
     """Sum of pairwise UV intersection areas / total UV area x 100 (module docstring).
 
-    ``pairs`` from :func:`uv_overlap_pairs`, computed when not given.
+    ``pairs`` from :func:`uv_overlap_pairs`, ``areas`` from :func:`uv_areas`, computed when not given.
     """
-    total = _total_uv_area(UV, F)
+    total = _total_uv_area(UV, F, areas)
     if not total > 0:
         return float("nan")
     i, j, a = uv_overlap_pairs(UV, F) if pairs is None else pairs
     return 100.0 * float(a.sum()) / total
 
 
-def overlap_pct_within(UV: np.ndarray, F: np.ndarray, labels: np.ndarray, pairs: Pairs | None = None) -> float:
+def overlap_pct_within(UV: np.ndarray, F: np.ndarray, labels: np.ndarray, pairs: Pairs | None = None,
+                       areas: np.ndarray | None = None) -> float:
     """As :func:`overlap_pct`, counting only pairs of faces in the same island (``labels : (m,)``)."""
-    total = _total_uv_area(UV, F)
+    total = _total_uv_area(UV, F, areas)
     if not total > 0:
         return float("nan")
     i, j, a = uv_overlap_pairs(UV, F) if pairs is None else pairs

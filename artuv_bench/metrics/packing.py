@@ -16,18 +16,18 @@ from __future__ import annotations
 import numpy as np
 
 
-def clipped_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+def clipped_areas(UV: np.ndarray, F: np.ndarray, areas: np.ndarray | None = None) -> np.ndarray:
     """``(m,) float64``: area of each UV triangle inside ``[0, 1]^2`` (0 for non-finite faces).
 
     Triangles inside the square keep their area, triangles outside score 0, and
     only the ones crossing its border are clipped (shapely, exact up to float
-    rounding).
+    rounding).  ``areas``: the unsigned UV areas (:func:`.overlap_metrics.uv_areas`) when the caller has them.
     """
     import shapely
 
     T = UV[F]
     (ax, ay), (bx, by), (cx, cy) = T[:, 0].T, T[:, 1].T, T[:, 2].T
-    area = np.abs(0.5 * ((bx - ax) * (cy - ay) - (by - ay) * (cx - ax)))  # == |signed_areas_2d(UV, F)|
+    area = np.abs(0.5 * ((bx - ax) * (cy - ay) - (by - ay) * (cx - ax))) if areas is None else areas  # uv_areas
     finite = np.isfinite(ax) & np.isfinite(ay) & np.isfinite(bx) & np.isfinite(by) & np.isfinite(cx) & np.isfinite(cy)
     lox, loy = np.minimum(np.minimum(ax, bx), cx), np.minimum(np.minimum(ay, by), cy)
     hix, hiy = np.maximum(np.maximum(ax, bx), cx), np.maximum(np.maximum(ay, by), cy)
@@ -41,12 +41,12 @@ def clipped_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     return out
 
 
-def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None) -> float:
+def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None, areas: np.ndarray | None = None) -> float:
     """``100 * area([0, 1]^2 ∩ union of UV triangles)`` (module docstring), in %.
 
     ``UV : (k, 2)``, ``F : (m, 3)``; ``pairs`` from
-    :func:`.overlap_metrics.uv_overlap_pairs`, computed when not given.  NaN for
-    no faces.
+    :func:`.overlap_metrics.uv_overlap_pairs` and ``areas`` from :func:`.overlap_metrics.uv_areas`,
+    computed when not given.  NaN for no faces.
     """
     import shapely
 
@@ -54,7 +54,7 @@ def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None) -> fl
 
     if len(F) == 0:
         return float("nan")
-    clipped = clipped_areas(UV, F)
+    clipped = clipped_areas(UV, F, areas)
     i, j, _ = uv_overlap_pairs(UV, F) if pairs is None else pairs
     involved = np.zeros(len(F), dtype=bool)
     involved[i] = involved[j] = True
