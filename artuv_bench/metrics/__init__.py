@@ -175,8 +175,9 @@ class _Layout:
     @cached_property
     def islands(self) -> np.ndarray:
         from . import seams as S
-        islands = S.island_labels(self.keys[1]) if self._given is None else self._given  # == face_island_labels
-        return np.unique(np.asarray(islands), return_inverse=True)[1].reshape(-1)  # dense 0..C-1
+        if self._given is None:  # == islands.face_island_labels, dense 0..C-1 already
+            return S.island_labels(self.keys[1])
+        return np.unique(np.asarray(self._given), return_inverse=True)[1].reshape(-1)  # dense 0..C-1
 
     @cached_property
     def uv_areas(self) -> np.ndarray:

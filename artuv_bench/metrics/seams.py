@@ -88,8 +88,9 @@ def island_labels(edgeuv: np.ndarray) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     k = int(edgeuv.max()) + 1
     g = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), m + edgeuv)), shape=(m + k, m + k))
-    labels = connected_components(g, directed=False)[1][:m]
-    _, first = np.unique(labels, return_index=True)
+    n, labels = connected_components(g, directed=False)
+    labels = labels[:m]
+    first = first_index(labels, n)  # every component holds a face (each key is a face's half-edge)
     remap = np.empty(len(first), dtype=np.int64)
     remap[np.argsort(first)] = np.arange(len(first))
     return remap[labels]
