@@ -563,3 +563,89 @@ def test_a_union_geos_cannot_form_exactly_is_formed_again_on_a_fine_grid(monkeyp
     assert O.overlap_pct(UV, F) == pytest.approx(exact, rel=1e-6)
     assert exact == pytest.approx(100 * 0.125 / 0.875)    # overlap 1/8 of the union 7/8
     assert calls and all(c == pytest.approx(1.5 * O.UNION_GRID_REL) for c in calls if c is not None)
+
+
+# ---------------------------------------------------------------- shared intermediates: the same bits
+
+
+def _layouts() -> list[Mesh]:
+    """Shapes with their UVs, and the same shapes with overlapping, mirrored, stacked, -0.0 and
+    non-finite UVs (a UV row no face uses is NaN too)."""
+    rng = np.random.default_rng(7)
+    out = []
+    for mesh in all_shapes():
+        out.append(mesh)
+        if len(mesh.F) > 64:  # scrambled, the bent strips overlap so much that their unions take seconds
+            continue
+        UV = mesh.UV * rng.uniform(0.5, 3.0) + rng.normal(size=2)  # crosses the unit square's border
+        UV[rng.random(len(UV)) < 0.2] *= -1.0                      # folds and overlaps
+        UV = np.r_[UV, [[np.nan, np.nan]]]                        # an unused row
+        UV[0] = [-0.0, 0.0]
+        out.append(Mesh(mesh.V, mesh.F, UV, mesh.FUV, name=mesh.name + "-scrambled"))
+        FUV = mesh.FUV.copy()
+        FUV[1, 1] = len(UV) - 1                                    # one corner with a NaN UV
+        out.append(Mesh(mesh.V, mesh.F, UV, FUV, name=mesh.name + "-nan"))
+    return out
+
+
+def _bits(d: dict) -> dict:
+    return {k: np.float64(v).tobytes() for k, v in d.items()}
+
+
+def test_each_metric_alone_and_with_a_shared_surface_has_the_bits_of_the_full_run():
+    from artuv_bench.metrics import Surface
+
+    for mesh in _layouts():
+        full = _bits(compute_metrics(mesh))
+        for name in METRICS:
+            assert _bits(compute_metrics(mesh, names=[name])) == {name: full[name]}, (mesh.name, name)
+        surface = Surface(mesh.V, mesh.F)
+        other = Mesh(mesh.V.copy(), mesh.F.copy(), mesh.UV[::-1].copy(), len(mesh.UV) - 1 - mesh.FUV)
+        assert _bits(compute_metrics(mesh, surface=surface)) == full, mesh.name
+        assert _bits(compute_metrics(other, surface=surface)) == _bits(compute_metrics(other)), mesh.name
+        with pytest.raises(ValueError, match="surface"):
+            compute_metrics(Mesh(mesh.V + 1.0, mesh.F, mesh.UV, mesh.FUV), surface=surface)
+
+
+def test_faster_intermediates_equal_their_definitions():
+    from artuv_bench.metrics import neatness as N
+    from artuv_bench.metrics import seams as S
+
+    for mesh in _layouts():
+        U = mesh.corner_uv
+        finite = np.isfinite(U).all()
+        if finite:  # ids from the used UV rows == ids of the corners
+            assert np.array_equal(S.indexed_uv_ids(mesh.UV, mesh.FUV), S.corner_uv_ids(U)), mesh.name
+        Uf = np.where(np.isfinite(U), U, 0.0)
+        pos_id = weld(mesh.V)[0][mesh.F]
+        edge3d, edgeuv = halfedge_keys(pos_id, Uf)
+        for ids in (edge3d, edgeuv):  # first positions == np.unique's
+            assert np.array_equal(S.first_index(ids, int(ids.max()) + 1), np.unique(ids, return_index=True)[1])
+        labels = island_labels(edgeuv)
+        assert np.array_equal(labels, np.unique(labels, return_inverse=True)[1])  # dense, already numbered
+        # the hull filter leaves the minimum rectangles bit for bit as they are with every point
+        kept = N.chart_rectangles(U, labels)
+        every = N._hull_candidates
+        try:
+            N._hull_candidates = lambda pts, group, n: np.ones(len(pts), dtype=bool)
+            assert [a.tobytes() for a in kept] == [a.tobytes() for a in N.chart_rectangles(U, labels)], mesh.name
+        finally:
+            N._hull_candidates = every
+
+
+def test_half_edge_uv_keys_in_one_sort_equal_the_two_step_keys():
+    from artuv_bench.metrics.seams import corner_uv_ids
+
+    for mesh in _layouts():
+        U = np.where(np.isfinite(mesh.corner_uv), mesh.corner_uv, 0.0)
+        pos_id = weld(mesh.V)[0][mesh.F]
+        edge3d, edgeuv = halfedge_keys(pos_id, U)
+        uvid = corner_uv_ids(U)
+        k, m = int(uvid.max()) + 1, len(pos_id)
+        assert (int(edge3d.max()) + 1) * k * k < 2 ** 62  # these meshes take the single-key branch
+        ua, ub = uvid[:, [0, 1, 2]].reshape(-1), uvid[:, [1, 2, 0]].reshape(-1)
+        a, b = pos_id[:, [0, 1, 2]].reshape(-1), pos_id[:, [1, 2, 0]].reshape(-1)
+        swap = a > b
+        _, uvpair = np.unique(np.where(swap, ub, ua) * k + np.where(swap, ua, ub), return_inverse=True)
+        _, two = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)  # the definition, in two steps
+        assert np.array_equal(edgeuv, two), mesh.name
