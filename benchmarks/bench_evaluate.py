@@ -40,8 +40,11 @@ from artuv_bench.benchmarks import fam, load_mesh
 from artuv_bench.evaluate import measure
 from artuv_bench.mesh import Mesh
 results, root, reps = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+only = set(sys.argv[4].split(",")) if len(sys.argv) > 4 and sys.argv[4] else None
 out = {}
 for bm in fam().meshes:
+    if only and bm.name not in only:
+        continue
     npz = sorted(results.glob(f"fam/xatlas/*/_uv/{bm.name}.npz"))
     if not npz or not (root / bm.file).is_file():
         continue
@@ -59,19 +62,19 @@ print(json.dumps(out))
 """
 
 
-def _time_metrics(code: Path, results: Path, root: Path, reps: int) -> dict[str, float]:
+def _time_metrics(code: Path, results: Path, root: Path, reps: int, meshes: str) -> dict[str, float]:
     env = {**os.environ, "PYTHONPATH": str(code), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    out = subprocess.run([sys.executable, "-c", _TIME_MEASURE, str(results), str(root), str(reps)], env=env,
+    out = subprocess.run([sys.executable, "-c", _TIME_MEASURE, str(results), str(root), str(reps), meshes], env=env,
                          capture_output=True, text=True, check=True, cwd=str(code))
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def compare(old: Path, results: Path, root: Path, rounds: int, reps: int) -> int:
+def compare(old: Path, results: Path, root: Path, rounds: int, reps: int, meshes: str = "") -> int:
     """Metric CPU time of ``old``'s code and this checkout's on xatlas's saved FAM results, interleaved."""
     times = {"old": [], "new": []}
     for _ in range(rounds):
-        times["old"].append(_time_metrics(old, results, root, reps))
-        times["new"].append(_time_metrics(ROOT, results, root, reps))
+        times["old"].append(_time_metrics(old, results, root, reps, meshes))
+        times["new"].append(_time_metrics(ROOT, results, root, reps, meshes))
     best = {k: {m: min(r[m] for r in v) for m in v[0]} for k, v in times.items()}
     print(f"metrics CPU time (best of {rounds} x {reps}), {old} vs {ROOT}")
     print("| mesh | old ms | new ms | new / old |\n|---|---:|---:|---:|")
@@ -93,10 +96,11 @@ def main() -> int:
     ap.add_argument("--compare", metavar="OLD_CHECKOUT", help="time the metrics against another checkout's code")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--meshes", default="", help="with --compare: only these FAM meshes (comma-separated)")
     args = ap.parse_args()
     root = Path(os.environ.get("ARTUV_BENCH_DATA", ROOT.parent / "shared" / "data"))
     if args.compare:
-        return compare(Path(args.compare).resolve(), Path(args.results), root, args.rounds, args.reps)
+        return compare(Path(args.compare).resolve(), Path(args.results), root, args.rounds, args.reps, args.meshes)
     if args.run:
         for m in args.methods:
             subprocess.run([sys.executable, "-m", "artuv_bench.cli", "evaluate", "--method", m, "--benchmark", "fam",
