@@ -146,12 +146,13 @@ def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
 
 def measure(raw, packed, seams: np.ndarray | None, artist=None) -> dict[str, float]:
     """Metrics of one result: on the layout as returned, except :data:`PACKED` (on the packed layout)."""
-    from .metrics import compute_metrics
+    from .metrics import Surface, compute_metrics
 
-    values = compute_metrics(raw, names=list(METRICS))
+    surface = Surface(raw.V, raw.F)  # the 3D terms, once for both layouts
+    values = compute_metrics(raw, names=[n for n in METRICS if n != "distortion"], surface=surface)
     values["utilization_as_returned"] = values.pop("utilization")
-    values.pop("distortion")
-    values.update(compute_metrics(packed, names=list(PACKED)))
+    values.update(compute_metrics(packed, names=list(PACKED),
+                                  surface=surface if surface.matches(packed.V, packed.F) else None))
     if artist is not None and seams is not None:
         (values["ssim_artist"], values["l1_artist"], values["ssim_artist_oriented"],
          values["ssim_artist_placed"]) = artist_similarity(artist, raw, seams)
@@ -192,7 +193,7 @@ def evaluate_mesh(cfg: EvalConfig, bm: BenchmarkMesh, method_info, key: str, fol
     (folder / "_uv").mkdir(parents=True, exist_ok=True)
     path = cfg.benchmark.path(bm, cfg.data_root)
     with tempfile.TemporaryDirectory(prefix="artuv-eval-") as tmp:
-        task = {"mesh_path": str(Path(path).resolve()), "method": cfg.method, "options": cfg.options or {},
+        task = {"mesh_path": str(Path(path).resolve()), "mesh_sha256": bm.sha256, "method": cfg.method, "options": cfg.options or {},
                 "protocol": cfg.benchmark.protocol, "seams": cfg.seams, "memory_mb": cfg.memory_mb,
                 "out": str(Path(tmp) / "result.npz"), "seam_cache": str(Path(cfg.out).resolve() / "_seams"),
                 "needs_seams": method_info.needs_seams, "default_seams": method_info.default_seams,

@@ -18,21 +18,23 @@ from __future__ import annotations
 import numpy as np
 
 from .definitions import AXIS_TOL_DEG
-from .seams import corner_uv_ids, halfedge_keys, uv_boundary
+from .seams import corner_uv_ids, first_index, halfedge_keys, uv_boundary
 
 
 def _finite(corner_uv: np.ndarray) -> np.ndarray:
     return np.isfinite(corner_uv).all(axis=(1, 2))
 
 
-def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
+                     uvid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per chart ``c`` (labels ``0..C-1``): ``(angle (C,), rect_area (C,), uv_area (C,))``.
 
     ``corner_uv : (m, 3, 2)``, ``labels : (m,) int``.  ``angle`` (radians) is the
     direction of one side of the chart's minimum-area bounding rectangle
     (defined modulo pi/2); ``rect_area`` is that rectangle's area (0 for
     collinear or single-point charts); ``uv_area`` the sum of unsigned UV face
-    areas.  Faces with non-finite UVs are left out.
+    areas.  Faces with non-finite UVs are left out.  ``uvid``: :func:`.seams.corner_uv_ids`
+    of ``corner_uv`` when the caller has it (all corners finite).
     """
     import shapely
 
@@ -46,14 +48,15 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray) -> tuple[np.ndar
     e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
     uv_area = np.bincount(lab, 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]), minlength=C)
     # each chart's distinct UV points, sorted by chart (shapely wants grouped indices)
-    uvid = corner_uv_ids(T).reshape(-1)
+    uvid = (corner_uv_ids(T) if uvid is None or not ok.all() else uvid).reshape(-1)
     k = int(uvid.max()) + 1
     key = np.unique(np.repeat(lab, 3) * k + uvid)
     chart = key // k
-    first = np.unique(uvid, return_index=True)[1]
+    first = first_index(uvid, k)
     pts = T.reshape(-1, 2)[first[key % k]]
     present, group = np.unique(chart, return_inverse=True)
-    env = shapely.oriented_envelope(shapely.multipoints(pts, indices=group))
+    keep = _hull_candidates(pts, group, len(present))  # the rectangle depends on the hull only
+    env = shapely.oriented_envelope(shapely.multipoints(pts[keep], indices=group[keep]))
     rect[present] = shapely.area(env)
     coords, idx = shapely.get_coordinates(env, return_index=True)
     geom, start, count = np.unique(idx, return_index=True, return_counts=True)
@@ -62,6 +65,35 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray) -> tuple[np.ndar
     d[two] = coords[start[two] + 1] - coords[start[two]]
     angle[present[geom]] = np.arctan2(d[:, 1], d[:, 0])
     return angle, rect, uv_area
+
+
+#: relative margin of :func:`_hull_candidates`: a point closer than this (times the chart's squared
+#: extent) to the inner quadrilateral's boundary is kept, so float rounding never drops a hull vertex
+_HULL_MARGIN = 1e-9
+
+
+def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
+    """``(p,) bool``: the points of ``pts : (p, 2)`` (grouped by ``group : (p,)`` sorted, ``0..n-1``) that may lie
+    on their group's convex hull: all but those strictly inside the quadrilateral of the group's extreme
+    points in x and y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull."""
+    x, y = pts[:, 0], pts[:, 1]
+    start = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+
+    def extreme(v, reduce):
+        best = reduce.reduceat(v, start)
+        idx = np.flatnonzero(v == best[group])  # sorted, so each group's first is where the group changes
+        g = group[idx]
+        return pts[idx[np.r_[True, g[1:] != g[:-1]]]]
+
+    quad = [extreme(x, np.minimum), extreme(y, np.minimum), extreme(x, np.maximum), extreme(y, np.maximum)]
+    span = np.maximum(np.maximum.reduceat(x, start) - np.minimum.reduceat(x, start),
+                      np.maximum.reduceat(y, start) - np.minimum.reduceat(y, start))
+    tol = (_HULL_MARGIN * span * span)[group]
+    inside = np.ones(len(pts), dtype=bool)
+    for a, b in zip(quad, quad[1:] + quad[:1]):  # counter-clockwise: left, bottom, right, top
+        A, B = a[group], b[group]
+        inside &= (B[:, 0] - A[:, 0]) * (y - A[:, 1]) - (B[:, 1] - A[:, 1]) * (x - A[:, 0]) > tol
+    return ~inside
 
 
 def _chart_mean(value: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> float:
@@ -81,9 +113,25 @@ def rectangularity(corner_uv: np.ndarray, labels: np.ndarray, rects: tuple | Non
     return _chart_mean(ratio, uv_area, live)
 
 
+def boundary_edges(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
+                   keys: tuple | None = None) -> tuple[np.ndarray, ...]:
+    """The UV boundary half-edges of every chart, what :func:`boundary_axis_alignment` measures
+    whatever the reference directions: ``(chart (3m,) int64, boundary (3m,) bool, phi (3m,),
+    length (3m,))``, half-edge ``3 f + e`` being edge ``e`` of face ``f`` (``phi``: its UV
+    direction in radians).  Arguments as :func:`boundary_axis_alignment`'s.
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    ok = _finite(corner_uv)
+    cuv = np.where(ok[:, None, None], corner_uv, 0.0)
+    _, edgeuv = halfedge_keys(pos_id, cuv) if keys is None else keys
+    boundary = uv_boundary(edgeuv) & np.repeat(ok, 3)
+    d = (cuv[:, [1, 2, 0]] - cuv).reshape(-1, 2)
+    return np.repeat(labels, 3), boundary, np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
+
+
 def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
                             keys: tuple | None = None, rects: tuple | None = None,
-                            tol_deg: float = AXIS_TOL_DEG) -> float:
+                            tol_deg: float = AXIS_TOL_DEG, edges: tuple | None = None) -> float:
     """UV-area-weighted mean over charts of the aligned share of UV boundary length.
 
     ``pos_id : (m, 3) int`` welded vertex ids (boundary edges are found as in
@@ -91,21 +139,15 @@ def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: n
     edge of direction ``phi`` in a chart whose rectangle has direction ``theta``
     is aligned when ``(phi - theta) mod 90 deg`` is within ``tol_deg`` of 0 or 90.
     ``keys`` from :func:`.seams.halfedge_keys`, ``rects`` from
-    :func:`chart_rectangles`, computed when not given.
+    :func:`chart_rectangles`, ``edges`` from :func:`boundary_edges`, computed when not given.
     """
-    labels = np.asarray(labels, dtype=np.int64)
     ok = _finite(corner_uv)
     if not ok.any():
         return float("nan")
-    cuv = np.where(ok[:, None, None], corner_uv, 0.0)
     angle, rect, uv_area = chart_rectangles(corner_uv, labels) if rects is None else rects
-    _, edgeuv = halfedge_keys(pos_id, cuv) if keys is None else keys
-    boundary = uv_boundary(edgeuv) & np.repeat(ok, 3)
-    d = (cuv[:, [1, 2, 0]] - cuv).reshape(-1, 2)
-    length = np.hypot(d[:, 0], d[:, 1])
-    chart = np.repeat(labels, 3)
+    chart, boundary, phi, length = boundary_edges(pos_id, corner_uv, labels, keys=keys) if edges is None else edges
     half = np.pi / 2
-    delta = np.mod(np.arctan2(d[:, 1], d[:, 0]) - angle[chart], half)
+    delta = np.mod(phi - angle[chart], half)
     aligned = np.minimum(delta, half - delta) <= np.deg2rad(tol_deg)
     C = len(angle)
     total = np.bincount(chart, np.where(boundary, length, 0.0), minlength=C)

@@ -24,15 +24,39 @@ def corner_uv_ids(corner_uv: np.ndarray) -> np.ndarray:
     return uvid.reshape(-1, 3).astype(np.int64)
 
 
-def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def first_index(ids: np.ndarray, n: int) -> np.ndarray:
+    """``(n,) int64``: the first position in ``ids`` of each of the dense ids ``0..n-1`` (each occurs):
+    ``np.unique(ids, return_index=True)[1]`` without the sort."""
+    first = np.full(n, len(ids), dtype=np.int64)
+    np.minimum.at(first, ids, np.arange(len(ids), dtype=np.int64))
+    return first
+
+
+def indexed_uv_ids(UV: np.ndarray, FUV: np.ndarray) -> np.ndarray:
+    """:func:`corner_uv_ids` of ``UV[FUV]`` (the same ids), from the UV rows the faces use:
+    ``UV : (k, 2)`` finite, ``FUV : (m, 3) int`` -> ``(m, 3) int64``.  Corners sharing a row
+    share a UV, so only the used rows are sorted (fewer than the ``3 m`` corners)."""
+    used = np.zeros(len(UV), dtype=bool)
+    used[FUV.reshape(-1)] = True
+    rows = np.flatnonzero(used)
+    c = np.ascontiguousarray(UV[rows], dtype=np.float64) + 0.0
+    _, ids = np.unique(c.view(np.complex128).reshape(-1), return_inverse=True)
+    of_row = np.zeros(len(UV), dtype=np.int64)
+    of_row[rows] = ids.reshape(-1)
+    return of_row[FUV]
+
+
+def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray,
+                  uvid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``pos_id : (m, 3) int`` welded vertex ids, ``corner_uv : (m, 3, 2)`` ->
     ``(edge3d (3m,) int64, edgeuv (3m,) int64)``: dense ids of every half-edge's 3D key
-    and UV key, half-edge ``3 f + e`` being edge ``e`` of face ``f``.
+    and UV key, half-edge ``3 f + e`` being edge ``e`` of face ``f``.  ``uvid``:
+    :func:`corner_uv_ids` of ``corner_uv`` when the caller has it.
     """
     m = len(pos_id)
     a = pos_id[:, [0, 1, 2]].reshape(-1).astype(np.int64)
     b = pos_id[:, [1, 2, 0]].reshape(-1).astype(np.int64)
-    uvid = corner_uv_ids(corner_uv)
+    uvid = corner_uv_ids(corner_uv) if uvid is None else uvid
     ua, ub = uvid[:, [0, 1, 2]].reshape(-1), uvid[:, [1, 2, 0]].reshape(-1)
     swap = a > b
     lo, hi = np.where(swap, b, a), np.where(swap, a, b)
@@ -40,8 +64,12 @@ def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray) -> tuple[np.ndarray
     n = int(max(a.max(initial=0), b.max(initial=0))) + 1
     _, edge3d = np.unique(lo * n + hi, return_inverse=True)
     k = int(uvid.max(initial=0)) + 1
-    _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
-    _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
+    E = int(edge3d.max(initial=0)) + 1
+    if E * k * k < 2 ** 62:  # one key (edge, low UV, high UV): the same dense ids as the two steps below
+        _, edgeuv = np.unique((edge3d * k + ulo) * k + uhi, return_inverse=True)
+    else:
+        _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
+        _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
     return edge3d.reshape(-1), edgeuv.reshape(-1)
 
 
@@ -60,8 +88,9 @@ def island_labels(edgeuv: np.ndarray) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     k = int(edgeuv.max()) + 1
     g = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), m + edgeuv)), shape=(m + k, m + k))
-    labels = connected_components(g, directed=False)[1][:m]
-    _, first = np.unique(labels, return_index=True)
+    n, labels = connected_components(g, directed=False)
+    labels = labels[:m]
+    first = first_index(labels, n)  # every component holds a face (each key is a face's half-edge)
     remap = np.empty(len(first), dtype=np.int64)
     remap[np.argsort(first)] = np.arange(len(first))
     return remap[labels]
@@ -77,9 +106,9 @@ def seam_edges(edge3d: np.ndarray, edgeuv: np.ndarray) -> np.ndarray:
 
     (A mesh boundary edge has one face, hence one UV key: never a seam.)
     """
-    _, rep = np.unique(edge3d, return_index=True)  # edge3d ids are dense: rep[e] is e's first half-edge
+    rep = first_index(edge3d, int(edge3d.max(initial=-1)) + 1)  # edge3d ids are dense: e's first half-edge
     # number of distinct UV keys per 3D edge: count each UV key once, at its first half-edge
-    _, first = np.unique(edgeuv, return_index=True)
+    first = first_index(edgeuv, int(edgeuv.max(initial=-1)) + 1)
     keys_per_edge = np.bincount(edge3d[first], minlength=len(rep))
     return rep[keys_per_edge >= 2]
 
