@@ -15,8 +15,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .islands import topology
-from .geometry import weld
+from .geometry import UV_TOL, weld
+from .islands import seam_pairs, topology
 from .mesh import Mesh
 
 
@@ -44,23 +44,12 @@ def edge_keys(pairs: np.ndarray, n: int) -> np.ndarray:
     return p[:, 0] * n + p[:, 1]
 
 
-def uv_seams(mesh: Mesh, uv_tol: float = 1e-6) -> np.ndarray:
-    """Welded edges where the two faces on them disagree in UV (at either end): the artist's seams."""
-    index, welded = weld(mesh.V)
-    Fw = index[mesh.F]
-    q = mesh.corner_uv if uv_tol <= 0 else np.round(mesh.corner_uv / uv_tol)
-    a, b = _half_edges(Fw)
-    ua, ub = q[:, [0, 1, 2]].reshape(-1, 2), q[:, [1, 2, 0]].reshape(-1, 2)
-    swap = a > b
-    lo, hi = np.where(swap, b, a), np.where(swap, a, b)
-    ulo, uhi = np.where(swap[:, None], ub, ua), np.where(swap[:, None], ua, ub)
-    key = lo * len(welded) + hi
-    order = np.lexsort((uhi[:, 1], uhi[:, 0], ulo[:, 1], ulo[:, 0], key))
-    key, ulo, uhi = key[order], ulo[order], uhi[order]
-    same_edge = key[1:] == key[:-1]
-    differ = np.any(ulo[1:] != ulo[:-1], axis=1) | np.any(uhi[1:] != uhi[:-1], axis=1)
-    seam_keys = np.unique(key[1:][same_edge & differ])
-    return np.column_stack([seam_keys // len(welded), seam_keys % len(welded)])
+def uv_seams(mesh: Mesh, uv_tol: float = UV_TOL) -> np.ndarray:
+    """Welded edges where the faces on them disagree in UV (at either end): :func:`artuv_bench.islands.seam_pairs`
+    on the exactly welded mesh.  The default ``uv_tol`` (:data:`artuv_bench.geometry.UV_TOL`) is for an
+    artist's UVs (the artist's seams); a method's own output is compared with ``uv_tol=0``."""
+    index, _ = weld(mesh.V)
+    return seam_pairs(index[mesh.F], mesh.corner_uv, uv_tol)
 
 
 def cut(Fw: np.ndarray, n_vertices: int, seams: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

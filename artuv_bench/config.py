@@ -7,6 +7,8 @@ import json
 import tomllib
 from pathlib import Path
 
+from .geometry import OVERLAP_REL_TOL, UV_TOL
+
 PIPELINES = Path(__file__).resolve().parent / "pipelines"   # package data (a wheel installs it)
 
 #: Defaults are the paper's recipe; artuv_bench/pipelines/artuv200k.toml states them explicitly.
@@ -18,11 +20,11 @@ DEFAULTS: dict = {
         "weld_tolerance": 0.0,
         "exclude_benchmarks": ["artuv"],
     },
-    "split": {"weld_tolerance": 0.0, "uv_tolerance": 1e-6},
+    "split": {"weld_tolerance": 0.0, "uv_tolerance": UV_TOL},
     "filter": {
         "min_vertices": 5,
         "max_vertices": 500,
-        "overlap_rel_area": 1e-6,
+        "overlap_rel_area": OVERLAP_REL_TOL,
         "drop_cross_island_overlap": False,
         "drop_overlapping_objects": False,
     },

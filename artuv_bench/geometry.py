@@ -1,13 +1,37 @@
 """Per-face geometry shared by filters, scores and metrics (vectorised over faces).
 
-Tolerances live here, once.
+Tolerances live here, once: every tolerance of the numeric core (geometry, islands, charts,
+overlap, metrics) and of the curation filter is one of the names below; the modules that use
+one import it (and may re-export it under the name they documented before).  Thresholds that
+are a method's own check (``methods.chart_check``) or a solver's stopping rule stay with them.
 """
 from __future__ import annotations
 
 import numpy as np
 
-#: relative area below which a triangle counts as degenerate
+# --- tolerances (one place) ----------------------------------------------------------------------
+#: a 3D triangle is degenerate when twice its area <= AREA_EPS * its longest edge squared
 AREA_EPS = 1e-12
+#: a valid face is UV-degenerate when sigma2 <= SIGMA_EPS * sigma1 (or sigma1 == 0)
+SIGMA_EPS = 1e-12
+#: an island whose 3D area is <= this times its squared total edge length is degenerate (filter)
+REL_3D_AREA_EPS = 1e-12
+#: an island whose UV area is <= this, in UV units (a 1e-6 x 1e-6 square), is collapsed (filter)
+UV_AREA_EPS = 1e-12
+#: the grid an *artist's* UVs are snapped to before two corners count as the same UV point
+#: (files store the two sides of an uncut edge as separate UVs that can differ by float noise);
+#: a method's own output shares UVs exactly and is compared with tolerance 0
+UV_TOL = 1e-6
+#: faces with |UV area| below this times the mean face area are never counted as folded
+FOLD_REL_EPS = 1e-9
+#: an intersection counts as overlap above this share of the smaller triangle's UV area
+OVERLAP_REL_TOL = 1e-6
+#: separating-axis tolerance: a gap of ``-SAT_REL_TOL`` times the pair's size still separates
+SAT_REL_TOL = 1e-9
+#: relative margin of the shared-edge / shared-vertex orientation tests of the overlap search.
+#: Far below ``SAT_REL_TOL``: a pair they discard is one the separating-axis test discards too
+#: (disjoint interiors, or an overlap thinner than its tolerance), so they change no result.
+TOPO_EPS = 1e-12
 
 
 def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -29,10 +53,21 @@ def triangle_areas_3d(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
 
 
+def corner_areas_3d(X: np.ndarray) -> np.ndarray:
+    """``X : (m, 3, 3)`` corner positions -> ``(m,)`` unsigned areas (:func:`triangle_areas_3d`'s arithmetic)."""
+    return 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1)
+
+
 def signed_areas_2d(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``UV : (n, 2)``, ``F : (m, 3)`` -> ``(m,)`` signed areas (> 0: counter-clockwise)."""
     a, b, c = UV[F[:, 0]], UV[F[:, 1]], UV[F[:, 2]]
     e1, e2 = b - a, c - a
+    return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
+def corner_signed_areas_2d(T: np.ndarray) -> np.ndarray:
+    """``T : (m, 3, 2)`` corner UVs -> ``(m,)`` signed areas (:func:`signed_areas_2d`'s arithmetic)."""
+    e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
     return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
 
 
@@ -49,7 +84,7 @@ def orientation(UV: np.ndarray, F: np.ndarray) -> int:
     return int(np.sign(signed_areas_2d(UV, F).sum()))
 
 
-def folded_faces(UV: np.ndarray, F: np.ndarray, rel_eps: float = 1e-9) -> np.ndarray:
+def folded_faces(UV: np.ndarray, F: np.ndarray, rel_eps: float = FOLD_REL_EPS) -> np.ndarray:
     """``(m,) bool``: faces whose UV winding is opposite to the chart's dominant winding.
 
     A mirrored chart (all faces clockwise) has no folds; a fold is a minority of

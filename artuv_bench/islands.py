@@ -1,9 +1,32 @@
-"""UV islands from corner UVs.
+"""UV islands and seams from corner UVs: the package's one definition of both.
 
 Definition (the one ``MANIFEST.csv`` counts with): on the position-welded mesh,
 two faces are in the same island when they share an edge whose corner UVs agree
 at both ends.  An island vertex is a (welded position, UV) pair, so each island
 is a mesh of its own whose boundary is the island's UV boundary.
+
+Half-edge ``e`` of face ``f`` (``3 f + e``) runs from corner ``e`` to corner ``(e + 1) % 3``.
+Its *3D key* is its two welded vertex ids (unordered); its *UV key* adds the corner UVs
+at both ends (:func:`halfedge_keys`).  Hence:
+
+* islands are the faces joined through equal UV keys (:func:`island_labels`);
+* a UV boundary edge (of its island) is a half-edge whose UV key no other half-edge has
+  (:func:`uv_boundary`);
+* a seam is a 3D edge used by two or more faces whose half-edges carry more than one UV
+  key (:func:`seam_edges`).  Mesh (3D) boundary edges are never seams; each seam counts
+  once, whatever the number of faces around it.
+
+"Agree" has one parameter, ``uv_tol``: ``0`` compares UVs exactly (``-0.0 == 0.0``),
+``uv_tol > 0`` compares them after snapping to a grid of that size (``round(uv / uv_tol)``).
+A NaN UV agrees with nothing, not even with itself (a half-edge with a NaN end has a UV key
+of its own).  Who uses which: a method's output shares UVs exactly, so the
+metrics and a method's own seams use ``0``; an artist's file can store the two sides of an
+uncut edge as separate UVs that differ by float noise, so the artist's seams
+(:func:`artuv_bench.charts.uv_seams`) and the curation's split use
+:data:`artuv_bench.geometry.UV_TOL`.
+
+:func:`uv_index_charts` is a different grouping, on purpose: faces joined through shared UV
+*indices* (``FUV``), what a packer is handed.
 """
 from __future__ import annotations
 
@@ -39,37 +62,117 @@ def _quantise(uv: np.ndarray, tol: float) -> np.ndarray:
     return np.round(uv / tol) if tol > 0 else uv + 0.0
 
 
+def corner_uv_ids(corner_uv: np.ndarray, uv_tol: float = 0.0) -> np.ndarray:
+    """``corner_uv : (m, 3, 2)`` -> ``(m, 3) int64``: UVs that agree (module docstring) get equal ids,
+    dense ``0..k-1`` when all are finite; each corner with a NaN coordinate gets an id of its own."""
+    c = np.ascontiguousarray(_quantise(np.asarray(corner_uv, dtype=np.float64).reshape(-1, 2), uv_tol),
+                             dtype=np.float64) + 0.0
+    # one complex number per UV: numpy sorts complex lexicographically, 8x faster than unique(axis=0)
+    _, uvid = np.unique(c.view(np.complex128).reshape(-1), return_inverse=True)
+    uvid = uvid.reshape(-1).astype(np.int64)
+    nan = np.isnan(c).any(axis=1)
+    if nan.any():
+        uvid[nan] = uvid.max(initial=-1) + 1 + np.arange(int(nan.sum()))
+    return uvid.reshape(-1, 3)
+
+
+def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray, uv_tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``pos_id : (m, 3) int`` welded vertex ids, ``corner_uv : (m, 3, 2)`` ->
+    ``(edge3d (3m,) int64, edgeuv (3m,) int64)``: dense ids of every half-edge's 3D key
+    and UV key, half-edge ``3 f + e`` being edge ``e`` of face ``f`` (module docstring).
+    """
+    m = len(pos_id)
+    a = pos_id[:, [0, 1, 2]].reshape(-1).astype(np.int64)
+    b = pos_id[:, [1, 2, 0]].reshape(-1).astype(np.int64)
+    uvid = corner_uv_ids(corner_uv, uv_tol)
+    ua, ub = uvid[:, [0, 1, 2]].reshape(-1), uvid[:, [1, 2, 0]].reshape(-1)
+    swap = a > b
+    lo, hi = np.where(swap, b, a), np.where(swap, a, b)
+    ulo, uhi = np.where(swap, ub, ua), np.where(swap, ua, ub)
+    n = int(max(a.max(initial=0), b.max(initial=0))) + 1
+    _, edge3d = np.unique(lo * n + hi, return_inverse=True)
+    k = int(uvid.max(initial=0)) + 1
+    _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
+    _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
+    edgeuv = edgeuv.reshape(-1)
+    nan = np.isnan(np.asarray(corner_uv, dtype=np.float64)).any(axis=2)
+    if nan.any():  # a NaN agrees with nothing, itself included: its half-edges' UV keys are all distinct
+        he = (nan[:, [0, 1, 2]] | nan[:, [1, 2, 0]]).reshape(-1)
+        edgeuv[he] = edgeuv.max() + 1 + np.arange(int(he.sum()))
+        _, edgeuv = np.unique(edgeuv, return_inverse=True)
+    return edge3d.reshape(-1), edgeuv.reshape(-1)
+
+
+def island_labels(edgeuv: np.ndarray) -> np.ndarray:
+    """``(m,) int64`` island of each face from the UV keys of its half-edges (``edgeuv (3m,)``,
+    :func:`halfedge_keys`), numbered in order of each island's first face."""
+    m = len(edgeuv) // 3
+    if m == 0:
+        return np.zeros(0, dtype=np.int64)
+    k = int(edgeuv.max()) + 1
+    g = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), m + edgeuv)), shape=(m + k, m + k))
+    labels = connected_components(g, directed=False)[1][:m]
+    # renumber by first face so the order is a property of the mesh, not of scipy
+    _, first = np.unique(labels, return_index=True)
+    remap = np.empty(len(first), dtype=np.int64)
+    remap[np.argsort(first)] = np.arange(len(first))
+    return remap[labels]
+
+
 def face_island_labels(pos_id: np.ndarray, corner_uv: np.ndarray, uv_tol: float = 0.0) -> np.ndarray:
     """``pos_id : (m, 3)`` welded vertex ids, ``corner_uv : (m, 3, 2)`` -> ``(m,)`` island label.
 
     Labels are numbered in order of each island's first face.
     """
-    m = len(pos_id)
-    if m == 0:
+    if len(pos_id) == 0:
         return np.zeros(0, dtype=np.int64)
-    q = _quantise(corner_uv, uv_tol)
-    a = pos_id[:, [0, 1, 2]].reshape(-1)
-    b = pos_id[:, [1, 2, 0]].reshape(-1)
-    ua = q[:, [0, 1, 2]].reshape(-1, 2)
-    ub = q[:, [1, 2, 0]].reshape(-1, 2)
-    swap = a > b
-    lo, hi = np.where(swap, b, a), np.where(swap, a, b)
-    ulo = np.where(swap[:, None], ub, ua)
-    uhi = np.where(swap[:, None], ua, ub)
-    # a half-edge's key: both endpoints with their UVs; equal keys join their faces
-    keys = np.column_stack([lo.astype(np.float64), hi.astype(np.float64), ulo, uhi])
-    _, key_id = np.unique(keys, axis=0, return_inverse=True)
-    key_id = key_id.reshape(-1)
-    face = np.repeat(np.arange(m), 3)
-    g = coo_matrix((np.ones(3 * m), (face, m + key_id)), shape=(m + key_id.max() + 1,) * 2)
-    _, labels = connected_components(g, directed=False)
-    labels = labels[:m]
-    # renumber by first face so the order is a property of the mesh, not of scipy
-    _, first = np.unique(labels, return_index=True)
-    order = np.argsort(first)
-    remap = np.empty_like(order)
-    remap[order] = np.arange(len(order))
-    return remap[labels]
+    return island_labels(halfedge_keys(pos_id, corner_uv, uv_tol)[1])
+
+
+def uv_boundary(edgeuv: np.ndarray) -> np.ndarray:
+    """``(3m,) bool``: half-edges whose UV key is used once (the UV boundary of their island)."""
+    return np.bincount(edgeuv)[edgeuv] == 1
+
+
+def seam_edges(edge3d: np.ndarray, edgeuv: np.ndarray) -> np.ndarray:
+    """``(s,) int``: one representative half-edge per seam: a 3D edge with >= 2 distinct UV keys.
+
+    (A mesh boundary edge has one face, hence one UV key: never a seam.)
+    """
+    _, rep = np.unique(edge3d, return_index=True)  # edge3d ids are dense: rep[e] is e's first half-edge
+    # number of distinct UV keys per 3D edge: count each UV key once, at its first half-edge
+    _, first = np.unique(edgeuv, return_index=True)
+    keys_per_edge = np.bincount(edge3d[first], minlength=len(rep))
+    return rep[keys_per_edge >= 2]
+
+
+def seam_pairs(pos_id: np.ndarray, corner_uv: np.ndarray, uv_tol: float = 0.0) -> np.ndarray:
+    """``(s, 2) int64`` seams as welded vertex pairs ``lo < hi`` (``lo == hi`` for an edge of a face
+    with a repeated vertex), sorted, one row per seam (module docstring)."""
+    pos_id = np.asarray(pos_id, dtype=np.int64).reshape(-1, 3)
+    if len(pos_id) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    h = seam_edges(*halfedge_keys(pos_id, corner_uv, uv_tol))
+    f, e = h // 3, h % 3
+    a, b = pos_id[f, e], pos_id[f, (e + 1) % 3]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    n = int(pos_id.max()) + 1
+    keys = np.unique(lo * n + hi)
+    return np.column_stack([keys // n, keys % n])
+
+
+def uv_index_charts(FUV: np.ndarray, n_uv: int) -> tuple[np.ndarray, np.ndarray]:
+    """``FUV : (m, 3)`` UV indices -> ``(face_chart (m,), uv_chart (n_uv,))``: the components of faces
+    joined through a shared UV *index* (a corner is enough), and the component of every UV vertex.
+
+    Not the islands: what a packer is handed is the indexed UV mesh, so its charts are these
+    (:func:`artuv_bench.packing.counter_clockwise` mirrors them as units).  Labels are scipy's.
+    """
+    m = len(FUV)
+    g = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), m + FUV.reshape(-1))),
+                   shape=(m + n_uv, m + n_uv))
+    _, lab = connected_components(g, directed=False)
+    return lab[:m], lab[m:]
 
 
 def split_islands(mesh: Mesh, weld_tol: float = 0.0, uv_tol: float = 0.0) -> list[Island]:

@@ -16,14 +16,8 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from .geometry import signed_areas_2d
-
-#: separating-axis tolerance: a gap of ``-SAT_REL_TOL`` times the pair's size still separates
-SAT_REL_TOL = 1e-9
-#: relative margin of the shared-edge / shared-vertex orientation tests.  Far below
-#: ``SAT_REL_TOL``: a pair they discard is one the separating-axis test discards too
-#: (disjoint interiors, or an overlap thinner than its tolerance), so they change no result.
-_TOPO_EPS = 1e-12
+from .geometry import OVERLAP_REL_TOL, SAT_REL_TOL, signed_areas_2d
+from .geometry import TOPO_EPS as _TOPO_EPS
 #: candidate pairs per batch through the exact tests (bounds the memory)
 _BATCH = 1 << 20
 #: grid cell sides, in median triangle box sides (x is swept inside a cell, so cells are wide)
@@ -223,7 +217,7 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray):
 
 # ---------------------------------------------------------------- overlapping pairs
 
-def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
+def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL,
                       group: np.ndarray | None = None,
                       need: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs ``(i, j)``, ``i < j``, of UV triangles overlapping with positive area, and the areas.
@@ -293,6 +287,6 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
     return i[hit], j[hit], inter[hit]
 
 
-def overlap_area(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6) -> float:
+def overlap_area(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL) -> float:
     """Total pairwise overlap area inside one chart (0 for an injective layout)."""
     return float(overlapping_pairs(UV, F, rel_tol)[2].sum())

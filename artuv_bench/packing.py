@@ -77,28 +77,24 @@ def pack_blender(mesh: Mesh, s: PackSettings) -> Mesh:
 def counter_clockwise(mesh: Mesh) -> tuple[Mesh, int]:
     """Mirror (negate u of) every chart whose total signed UV area is negative.
 
-    Charts here are the components of faces sharing UV vertices.  Packers raster
+    Charts here are the components of faces sharing UV vertices
+    (:func:`artuv_bench.islands.uv_index_charts`: what the packer is handed).  Packers raster
     charts assuming counter-clockwise winding; a clockwise chart is invisible to
     xatlas's packer and gets packed on top of others.  Mirroring changes no metric
     read on the packed layout (distortion and utilization are mirror-invariant).
     Returns the mesh and the number of charts mirrored.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     from .geometry import signed_areas_2d
+    from .islands import uv_index_charts
 
-    m, k = len(mesh.FUV), len(mesh.UV)
-    face = np.repeat(np.arange(m), 3)
-    g = coo_matrix((np.ones(3 * m), (face, m + mesh.FUV.reshape(-1))), shape=(m + k, m + k))
-    _, lab = connected_components(g, directed=False)
-    chart_of_face = lab[:m]
-    area = np.bincount(chart_of_face, weights=signed_areas_2d(mesh.UV, mesh.FUV), minlength=lab.max() + 1)
+    chart_of_face, chart_of_uv = uv_index_charts(mesh.FUV, len(mesh.UV))
+    n_charts = max(chart_of_face.max(initial=-1), chart_of_uv.max(initial=-1)) + 1
+    area = np.bincount(chart_of_face, weights=signed_areas_2d(mesh.UV, mesh.FUV), minlength=n_charts)
     mirror = area < 0
     if not mirror.any():
         return mesh, 0
     uv = mesh.UV.copy()
-    flip = mirror[lab[m:]]
+    flip = mirror[chart_of_uv]
     uv[flip, 0] *= -1.0
     return Mesh(mesh.V, mesh.F, uv, mesh.FUV, name=mesh.name), int(mirror.sum())
 

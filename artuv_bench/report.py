@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .geometry import face_normals
+from .geometry import face_normals, triangle_areas_3d
 from .render import rasterize, render_uv
 
 SIZE = 128
@@ -91,7 +91,7 @@ def face_distortion(V, F, corner_uv) -> np.ndarray:
 
     J, valid = face_jacobians(V[F], corner_uv)
     s1, s2, _ = singular_values(J)
-    a3 = 0.5 * np.linalg.norm(np.cross(V[F][:, 1] - V[F][:, 0], V[F][:, 2] - V[F][:, 0]), axis=1)
+    a3 = triangle_areas_3d(V, F)
     r = np.nansum((s1 * s2 * a3)[valid]) / max(a3[valid].sum(), 1e-300)
     d = np.abs(s1 - s2) / np.sqrt(max(r, 1e-300))
     return np.where(valid, d, np.nan)

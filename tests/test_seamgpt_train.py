@@ -251,30 +251,37 @@ def closed_sphere(n=6):
 
 @pytest.mark.parametrize("decoding", [{"temperature": 0.0}, {"temperature": 1.0, "top_k": None, "seed": 2}])
 def test_provider_charts_are_disks(tmp_path, decoding):
+    from artuv_bench.cutgraph import repair_cuts
     from artuv_bench.models.seamgpt.provider import SeamGPTProvider
-    from artuv_bench.seams import SeamProvider
+    from artuv_bench.seams import SeamProvider, seams_of
 
     p = SeamGPTProvider(weights=tiny_checkpoint(tmp_path / "tiny.pt"), max_len=32, **decoding)
     assert isinstance(p, SeamProvider) and p.info.name == "seamgpt" and p.info.repaired
     assert ("greedy" in p.info.version) == (decoding["temperature"] == 0) and "L32" in p.info.version
     for mesh in (closed_sphere(), Mesh(*tube()[:2]), Mesh(*box(1, 2, 3)[:2])):
-        seams = p.seams(mesh)
+        raw = p.seams(mesh)                                  # what the model wrote
+        st = p.last_stats
+        assert raw.dtype == np.int64 and raw.ndim == 2 and raw.shape[1] == 2 and st["seams_decoded"] == len(raw)
+        assert 2 <= st["tokens"] <= 32 and st["seconds"] >= st["seconds_generate"] >= 0
+        seams = seams_of(p, mesh)                            # what the worker uses: repaired once
+        assert np.array_equal(seams, repair_cuts(mesh.V, mesh.F, raw))
         assert seams.dtype == np.int64 and seams.ndim == 2 and seams.shape[1] == 2
         assert all(c.is_disk for c in split_charts(mesh, seams))
-        st = p.last_stats
-        assert 2 <= st["tokens"] <= 32 and st["seconds"] >= st["seconds_generate"] >= 0 and st["seams"] == len(seams)
-    assert np.array_equal(p.seams(mesh), seams)              # fixed condition seed: the same seams every call
-    assert len(p.stats) == 4
+        assert np.array_equal(repair_cuts(mesh.V, mesh.F, seams), seams)   # a second repair would add nothing
+    assert np.array_equal(seams_of(p, mesh), seams)          # fixed condition seed: the same seams every call
+    assert len(p.stats) == 7                                 # one per call: 3 meshes x 2, then 1
 
 
 def test_provider_without_seams_still_makes_disks(tmp_path, monkeypatch):
     """A model that writes EOS at once: the repair alone cuts the closed sphere open."""
     from artuv_bench.models.seamgpt.provider import SeamGPTProvider
+    from artuv_bench.seams import seams_of
 
     p = SeamGPTProvider(weights=tiny_checkpoint(tmp_path / "tiny.pt"))
     monkeypatch.setattr(p, "tokens", lambda mesh: np.array([1024, 1025]))
     mesh = closed_sphere()
-    seams = p.seams(mesh)
+    assert len(p.seams(mesh)) == 0
+    seams = seams_of(p, mesh)
     assert p.last_stats["seams_decoded"] == 0 and len(seams) >= 2
     assert all(c.is_disk for c in split_charts(mesh, seams))
 

@@ -18,13 +18,10 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from ..geometry import folded_faces
+from ..geometry import REL_3D_AREA_EPS, UV_AREA_EPS, folded_faces, signed_areas_2d, triangle_areas_3d
 from ..overlap import overlapping_pairs
 from .base import STATUS_FIELDS, Stage, StageResult, status
 from .split import island_arrays
-
-UV_AREA_EPS = 1e-12   # UV units (a 1e-6 x 1e-6 square): collapsed islands
-REL_3D_AREA_EPS = 1e-12
 
 
 def degenerate_reason(V, F, UV) -> str:
@@ -32,11 +29,10 @@ def degenerate_reason(V, F, UV) -> str:
         return "non-finite position or UV"
     e = V[F[:, [1, 2, 0]]] - V[F]
     scale = float(np.linalg.norm(e, axis=2).sum()) ** 2
-    a3 = 0.5 * np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1).sum()
+    a3 = triangle_areas_3d(V, F).sum()
     if a3 <= REL_3D_AREA_EPS * max(scale, 1e-300):
         return "zero 3D area"
-    d = UV[F[:, [1, 2]]] - UV[F[:, [0, 0]]]
-    auv = 0.5 * np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]).sum()
+    auv = np.abs(signed_areas_2d(UV, F)).sum()
     if auv <= UV_AREA_EPS:
         return "zero UV area"
     return ""

@@ -107,7 +107,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     one exact pairwise triangle intersection (shapely STRtree), by far the
     slowest part; ``names`` without them skips it.
     """
-    from ..geometry import weld
+    from ..geometry import corner_areas_3d, weld
     from . import distortion as D
     from . import neatness as N
     from . import overlap_metrics as O
@@ -127,7 +127,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     X, U = V[F], UV[FUV]
     J, valid = face_jacobians(X, U)
     s1, s2, det = singular_values(J)
-    area = 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1)
+    area = corner_areas_3d(X)
     need_pos = bool(fam & {"seams", "neatness"}) or islands is None
     pos_id = weld(V)[0][F] if need_pos else None
     keys = None

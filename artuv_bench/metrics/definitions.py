@@ -1,4 +1,4 @@
-"""The parameters and tolerances of the metric definitions, and what a metric is (:class:`MetricInfo`).
+"""The parameters of the metric definitions (and their tolerances, imported from geometry), and what a metric is (:class:`MetricInfo`).
 
 Kept apart from the package's registry so every metric family imports them without importing the
 registry that imports the families.
@@ -7,15 +7,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# --- parameters and tolerances of the metric definitions (one place) -------------------------
-#: a valid face is UV-degenerate when sigma2 <= SIGMA_EPS * sigma1 (or sigma1 == 0)
-SIGMA_EPS = 1e-12
+from ..geometry import OVERLAP_REL_TOL, SIGMA_EPS  # noqa: F401  (the tolerances live in geometry)
+
+# --- parameters of the metric definitions (one place; their tolerances: :mod:`artuv_bench.geometry`)
 #: PartUV clips the per-face area distortion max(r, 1/r) at this value
 PARTUV_AREA_CLIP = 10.0
 #: a UV boundary edge is axis-aligned within this many degrees of u or v (after best rotation)
 AXIS_TOL_DEG = 5.0
-#: an intersection counts as overlap above this share of the smaller triangle's UV area
-OVERLAP_REL_TOL = 1e-6
 #: the texel size of the atlas the ArtUV ``distortion`` is measured in
 DEFAULT_TEXELS = 1024
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import corner_signed_areas_2d
 from .definitions import AXIS_TOL_DEG
 from .seams import corner_uv_ids, halfedge_keys, uv_boundary
 
@@ -43,8 +44,7 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray) -> tuple[np.ndar
     if not ok.any():
         return angle, rect, uv_area
     T, lab = corner_uv[ok], labels[ok]
-    e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
-    uv_area = np.bincount(lab, 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]), minlength=C)
+    uv_area = np.bincount(lab, np.abs(corner_signed_areas_2d(T)), minlength=C)
     # each chart's distinct UV points, sorted by chart (shapely wants grouped indices)
     uvid = corner_uv_ids(T).reshape(-1)
     k = int(uvid.max()) + 1

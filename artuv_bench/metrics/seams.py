@@ -1,87 +1,15 @@
 """Fragments and seam length.
 
-Half-edge ``e`` of face ``f`` runs from corner ``e`` to corner ``(e + 1) % 3``.  Its
-*3D key* is its two welded vertex ids (unordered); its *UV key* adds the corner
-UVs at both ends, the key :func:`artuv_bench.islands.face_island_labels` joins
-faces with.  Hence:
-
-* a UV boundary edge (of its island) is a half-edge whose UV key no other
-  half-edge has;
-* a seam is a 3D edge used by two or more faces whose half-edges carry more than
-  one UV key.  Mesh (3D) boundary edges are never seams.  Each seam counts once,
-  whatever the number of faces around it.
+Islands, UV boundary edges and seams are :mod:`artuv_bench.islands`' definitions, with UVs
+compared exactly (``uv_tol=0``: a method's output shares its UVs exactly); the names are
+re-exported here for the metric families that use them.
 """
 from __future__ import annotations
 
 import numpy as np
 
-
-def corner_uv_ids(corner_uv: np.ndarray) -> np.ndarray:
-    """``corner_uv : (m, 3, 2)`` -> ``(m, 3) int64``: equal UVs (``-0.0 == 0.0``) get equal dense ids."""
-    c = np.ascontiguousarray(corner_uv.reshape(-1, 2), dtype=np.float64) + 0.0
-    # one complex number per UV: numpy sorts complex lexicographically, 8x faster than unique(axis=0)
-    _, uvid = np.unique(c.view(np.complex128).reshape(-1), return_inverse=True)
-    return uvid.reshape(-1, 3).astype(np.int64)
-
-
-def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``pos_id : (m, 3) int`` welded vertex ids, ``corner_uv : (m, 3, 2)`` ->
-    ``(edge3d (3m,) int64, edgeuv (3m,) int64)``: dense ids of every half-edge's 3D key
-    and UV key, half-edge ``3 f + e`` being edge ``e`` of face ``f``.
-    """
-    m = len(pos_id)
-    a = pos_id[:, [0, 1, 2]].reshape(-1).astype(np.int64)
-    b = pos_id[:, [1, 2, 0]].reshape(-1).astype(np.int64)
-    uvid = corner_uv_ids(corner_uv)
-    ua, ub = uvid[:, [0, 1, 2]].reshape(-1), uvid[:, [1, 2, 0]].reshape(-1)
-    swap = a > b
-    lo, hi = np.where(swap, b, a), np.where(swap, a, b)
-    ulo, uhi = np.where(swap, ub, ua), np.where(swap, ua, ub)
-    n = int(max(a.max(initial=0), b.max(initial=0))) + 1
-    _, edge3d = np.unique(lo * n + hi, return_inverse=True)
-    k = int(uvid.max(initial=0)) + 1
-    _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
-    _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
-    return edge3d.reshape(-1), edgeuv.reshape(-1)
-
-
-def island_labels(edgeuv: np.ndarray) -> np.ndarray:
-    """``(m,) int64`` island of each face from the UV keys of its half-edges (``edgeuv (3m,)``).
-
-    The same partition and numbering (by each island's first face) as
-    :func:`artuv_bench.islands.face_island_labels` with ``uv_tol=0``, from keys
-    that are cheaper to build.
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    m = len(edgeuv) // 3
-    if m == 0:
-        return np.zeros(0, dtype=np.int64)
-    k = int(edgeuv.max()) + 1
-    g = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), m + edgeuv)), shape=(m + k, m + k))
-    labels = connected_components(g, directed=False)[1][:m]
-    _, first = np.unique(labels, return_index=True)
-    remap = np.empty(len(first), dtype=np.int64)
-    remap[np.argsort(first)] = np.arange(len(first))
-    return remap[labels]
-
-
-def uv_boundary(edgeuv: np.ndarray) -> np.ndarray:
-    """``(3m,) bool``: half-edges whose UV key is used once (the UV boundary of their island)."""
-    return np.bincount(edgeuv)[edgeuv] == 1
-
-
-def seam_edges(edge3d: np.ndarray, edgeuv: np.ndarray) -> np.ndarray:
-    """``(s,) int``: one representative half-edge per seam: a 3D edge with >= 2 distinct UV keys.
-
-    (A mesh boundary edge has one face, hence one UV key: never a seam.)
-    """
-    _, rep = np.unique(edge3d, return_index=True)  # edge3d ids are dense: rep[e] is e's first half-edge
-    # number of distinct UV keys per 3D edge: count each UV key once, at its first half-edge
-    _, first = np.unique(edgeuv, return_index=True)
-    keys_per_edge = np.bincount(edge3d[first], minlength=len(rep))
-    return rep[keys_per_edge >= 2]
+from ..geometry import corner_areas_3d
+from ..islands import corner_uv_ids, halfedge_keys, island_labels, seam_edges, uv_boundary  # noqa: F401
 
 
 def fragments(labels: np.ndarray) -> int:
@@ -103,5 +31,5 @@ def seam_length(X: np.ndarray, edge3d: np.ndarray, edgeuv: np.ndarray,
     f, e = h // 3, h % 3
     length = float(np.linalg.norm(X[f, (e + 1) % 3] - X[f, e], axis=1).sum())
     if area_total is None:
-        area_total = float(0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1).sum())
+        area_total = float(corner_areas_3d(X).sum())
     return length / float(np.sqrt(area_total / np.pi)) if area_total > 0 else float("nan")

@@ -13,14 +13,15 @@ follows :class:`artuv_bench.seams.SeamProvider`:
    (``temperature=0``) is available but the packaged small model degenerates under it: on all 20
    validation objects tried its argmax writes coordinate 0 over and over (no seam survives the
    decoding), so the default samples;
-4. :func:`tokens.detokenize` snaps the segments onto mesh edges and repairs the cut
-   (:func:`artuv_bench.cutgraph.repair_cuts`), so every chart is a disk -- also when the model
-   writes no seam at all (closed charts are then cut open by the repair).
+4. :func:`tokens.detokenize` snaps the segments onto mesh edges (``repair=False``): ``seams``
+   returns what the model wrote.  The provider is registered ``repaired=True``, so
+   :func:`artuv_bench.seams.provide` / :func:`~artuv_bench.seams.seams_of` (what the worker calls)
+   repair the cut (:func:`artuv_bench.cutgraph.repair_cuts`) once, so every chart is a disk --
+   also when the model writes no seam at all (closed charts are then cut open by the repair).
 
 Seams are ``(s, 2) int64`` welded vertex ids.  The protocol returns seams only, so the generation
 of the last call is described in ``provider.last_stats`` (tokens generated, whether EOS was
-reached, segments parsed, seam edges before and after the repair, seconds) and every call's in
-``provider.stats``.
+reached, segments parsed, seam edges decoded, seconds) and every call's in ``provider.stats``.
 
 Weights: ``weights`` (a ``model.pt`` or ``last.pt`` of ``artuv-bench train seamgpt``), default the
 packaged ``artuv_bench/data/models/seamgpt-small.pt`` (see ``seamgpt-small.md`` beside it).  A
@@ -30,7 +31,6 @@ missing default is a ``FileNotFoundError`` (``get_provider`` turns it into
 """
 from __future__ import annotations
 
-import hashlib
 import time
 from importlib import resources
 from pathlib import Path
@@ -39,6 +39,7 @@ import numpy as np
 
 from ...mesh import Mesh
 from ...seams import PROVIDERS, ProviderInfo
+from ...store import sha256_file
 from .weights import model_from_checkpoint
 
 __all__ = ["SeamGPTProvider", "default_weights", "model_from_checkpoint"]
@@ -49,16 +50,8 @@ def default_weights() -> Path:
     return Path(str(resources.files("artuv_bench.data").joinpath("models", "seamgpt-small.pt")))
 
 
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 class SeamGPTProvider:
-    """Seams from a SeamGPT checkpoint, repaired so every chart is a disk (see the module docstring)."""
+    """Seams from a SeamGPT checkpoint, as decoded; :func:`artuv_bench.seams.seams_of` repairs them (module docstring)."""
 
     def __init__(self, weights: str | Path | None = None, temperature: float = 0.7, top_k: int | None = 50,
                  max_len: int | None = None, seed: int = 0, threads: int = 0, device: str = "cpu") -> None:
@@ -87,7 +80,7 @@ class SeamGPTProvider:
         name = state.get("model_name", "custom")
         decoding = "greedy" if self.temperature <= 0 else \
             f"T{self.temperature:g}" + (f"-k{self.top_k}" if self.top_k else "") + f"-s{self.seed}"
-        version = f"{name}-{_digest(path)[:10]}-step{int(state.get('step', 0))}-{decoding}-L{self.max_len}"
+        version = f"{name}-{sha256_file(path)[:10]}-step{int(state.get('step', 0))}-{decoding}-L{self.max_len}"
         self.info = ProviderInfo(base.name, version, base.reference, base.description, base.loader, base.repaired)
 
     def condition(self, mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -118,18 +111,15 @@ class SeamGPTProvider:
 
         t0 = time.perf_counter()
         if len(mesh.F) == 0:
-            self.last_stats = {"tokens": 0, "eos": False, "segments": 0, "seams_decoded": 0, "seams": 0,
+            self.last_stats = {"tokens": 0, "eos": False, "segments": 0, "seams_decoded": 0,
                                "seconds_generate": 0.0, "seconds": 0.0}
             self.stats.append(self.last_stats)
             return np.zeros((0, 2), np.int64)
         tok = self.tokens(mesh)
         t_gen = time.perf_counter() - t0
-        raw = detokenize(tok, mesh.V, mesh.F, repair=False)
-        from ...cutgraph import repair_cuts
-        seams = repair_cuts(mesh.V, mesh.F, raw)
+        seams = detokenize(tok, mesh.V, mesh.F, repair=False)
         self.last_stats = {"tokens": int(len(tok)), "eos": bool((tok == EOS).any()),
-                           "segments": int(len(parse(tok))), "seams_decoded": int(len(raw)),
-                           "seams": int(len(seams)), "seconds_generate": t_gen,
-                           "seconds": time.perf_counter() - t0}
+                           "segments": int(len(parse(tok))), "seams_decoded": int(len(seams)),
+                           "seconds_generate": t_gen, "seconds": time.perf_counter() - t0}
         self.stats.append(self.last_stats)
         return seams
