@@ -11,7 +11,8 @@ listing the top-level files that are present and verified, and a short ``README.
 :data:`FOLDERS` gets its own ``MANIFEST.csv`` (its rows that are present and verified, in its shipped
 manifest's columns and line ends) and ``README.md``, and the top-level ``MANIFEST.csv`` does not list it.
 
-Writes are atomic (``<name>.part`` then ``os.replace``), files already present with the right sha256 are
+Writes are atomic (a download streams into ``<name>.part``, fsynced, renamed once its sha256 is checked; the
+root files go through :func:`artuv_bench.store.atomic_file`), files already present with the right sha256 are
 skipped (so an interrupted run resumes), transient errors are retried with exponential backoff, and one
 failing file never stops the others: every failure is reported with its reason in the summary.
 
@@ -41,7 +42,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from . import __version__
-from .store import sha256_file  # noqa: F401  (download verifies with the package's one file hash)
+from .store import atomic_file, sha256_file  # noqa: F401  (the package's one atomic write and file hash)
 
 DEFAULT_BASE_URL = "https://raw.githubusercontent.com"
 BASE_URL_ENV = "ARTUV_BENCH_DOWNLOAD_BASE"
@@ -297,6 +298,8 @@ def _fetch(url: str, part: Path, expected_bytes: int | None, timeout: float, on_
                 h.update(chunk)
                 fh.write(chunk)
                 on_bytes(len(chunk))
+            fh.flush()
+            os.fsync(fh.fileno())  # on disk before _download_one renames it into place (once verified)
     except urllib.error.HTTPError as exc:
         if exc.code in _RETRY_STATUS:
             raise
@@ -409,10 +412,8 @@ def _download_one(row: Row, out: Path, base_url: str, retries: int, backoff: flo
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    part = path.with_name(path.name + ".part")
-    with open(part, "w", encoding="utf-8", newline="") as fh:
-        fh.write(text)
-    os.replace(part, path)
+    with atomic_file(path) as fh:
+        fh.write(text.encode("utf-8"))
 
 
 def manifest_text(rows: list[Row], lineterminator: str = "\n") -> str:

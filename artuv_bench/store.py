@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import pyarrow as pa
@@ -55,28 +56,41 @@ def _file_stamp(data: bytes) -> dict:
     return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
 
-def _atomic_write(path: Path, data: bytes) -> dict:
-    """Write ``data`` to ``path`` through a temp file beside it (fsync, rename); returns its stamp."""
-    tmp = None
+@contextmanager
+def atomic_file(path: str | Path):
+    """The package's one atomic file write: ``with atomic_file(path) as fh: fh.write(...)``.
+
+    ``fh`` is a binary file on a temp file beside ``path`` (``.<name>.XXXX.tmp``); on a clean exit
+    it is flushed, fsynced and renamed onto ``path``, so a reader (or a crash) sees the old file or
+    the new one, never half of one.  On an exception the temp file is removed, ``path`` is
+    untouched and the exception propagates (an ``OSError`` as it came: callers word it).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with open(fd, "wb") as fh:
-            fh.write(data)
+            yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-        tmp = None
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write(path: Path, data: bytes) -> dict:
+    """Write ``data`` to ``path`` with :func:`atomic_file`; returns its stamp.  A failed write is a
+    :class:`StoreError` that says what to do."""
+    try:
+        with atomic_file(path) as fh:
+            fh.write(data)
     except OSError as exc:
         raise StoreError(describe_os_error(exc, path)) from exc
-    finally:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
     return _file_stamp(data)
 
 
-#: the package's one atomic file write (temp file beside the target, fsync, rename)
-atomic_write = _atomic_write
+_atomic_write = atomic_write
 
 
 def write_table(path: Path, table: pa.Table, schema: pa.Schema) -> dict:

@@ -9,9 +9,10 @@ unpickles code: ``torch.load(..., weights_only=True)`` refuses any global outsid
 """
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
+
+from ..store import atomic_file
 
 
 class CheckpointError(RuntimeError):
@@ -43,25 +44,15 @@ def _check(value, where: str) -> None:
 
 
 def save_checkpoint(path, state: dict) -> None:
-    """Write ``state`` to ``path`` atomically (a temp file in the same folder, fsync, rename): a crash
-    leaves the old file or the new one, never half of one."""
+    """Write ``state`` to ``path`` atomically (:func:`artuv_bench.store.atomic_file`: a temp file in the
+    same folder, fsync, rename): a crash leaves the old file or the new one, never half of one."""
     import torch
 
     if not isinstance(state, dict):
         raise CheckpointError(f"a checkpoint is a dict, not a {type(state).__name__}")
     _check(state, "state")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
-            torch.save(state, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_file(path) as fh:
+        torch.save(state, fh)
 
 
 def load_checkpoint(path, map_location="cpu") -> dict:
