@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import orientation
+from .geometry import ALIGN_REL_TOL, orientation
 
 
 @dataclass
@@ -91,7 +91,7 @@ def rotation(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def canonical_angle(P: np.ndarray, rel_tol: float = 1e-6) -> float:
+def canonical_angle(P: np.ndarray, rel_tol: float = ALIGN_REL_TOL) -> float:
     """The turn (radians) that puts a centred layout ``P (n, 2)`` into its canonical frame.
 
     The frame: ``P``'s minimum-area bounding rectangle axis-aligned (:func:`box_angle`), and of

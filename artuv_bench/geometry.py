@@ -1,9 +1,11 @@
 """Per-face geometry shared by filters, scores and metrics (vectorised over faces).
 
 Tolerances live here, once: every tolerance of the numeric core (geometry, islands, charts,
-overlap, metrics) and of the curation filter is one of the names below; the modules that use
-one import it (and may re-export it under the name they documented before).  Thresholds that
-are a method's own check (``methods.chart_check``) or a solver's stopping rule stay with them.
+overlap, render, metrics), of the curation's cleaning, filter and alignment, and the collapsed-layout
+test of the unwrappers is one of the names below; the modules that use one import it (and may
+re-export it under the name they documented before).  What stays with its module: the Blender chart
+check's thresholds (``methods.chart_check``), solvers' stopping rules, and guards against division
+by zero (``max(x, 1e-300)``), which are no tolerance.
 """
 from __future__ import annotations
 
@@ -32,6 +34,16 @@ SAT_REL_TOL = 1e-9
 #: Far below ``SAT_REL_TOL``: a pair they discard is one the separating-axis test discards too
 #: (disjoint interiors, or an overlap thinner than its tolerance), so they change no result.
 TOPO_EPS = 1e-12
+#: a 3D face is degenerate for :func:`artuv_bench.mesh_checks.clean_mesh` when its smallest height
+#: is below this (trimesh ``nondegenerate_faces(height=...)``, absolute, in mesh units)
+FACE_HEIGHT_EPS = 1e-12
+#: a layout whose UV extent is <= this along u or v is collapsed: the unwrap did not run
+UV_COLLAPSED_EXTENT = 1e-9
+#: rasterising: a pixel centre within this many pixels outside a triangle's edge is inside it
+RASTER_EPS = 1e-6
+#: canonical frame of a layout: a rule decides only between candidates it separates by more
+#: than this, relative to the layout's size (:func:`artuv_bench.align.canonical_angle`)
+ALIGN_REL_TOL = 1e-6
 
 
 def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import weld
+from .geometry import FACE_HEIGHT_EPS, weld
 from .mesh import Mesh, MeshError
 
 
@@ -33,7 +33,7 @@ def clean_mesh(mesh: Mesh, weld_tol: float) -> Mesh:
     index, welded = weld(mesh.V, weld_tol)
     Fw = index[mesh.F]
     tm = trimesh.Trimesh(welded, Fw, process=False, validate=False)
-    nondegenerate = tm.nondegenerate_faces(height=1e-12)
+    nondegenerate = tm.nondegenerate_faces(height=FACE_HEIGHT_EPS)
     unique = np.zeros(len(Fw), dtype=bool)
     unique[tm.unique_faces()] = True
     keep = nondegenerate & unique

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import face_normals
+from .geometry import RASTER_EPS, face_normals
 
 STYLES = ("silhouette", "normals")
 
@@ -33,7 +33,7 @@ def _edges(px: np.ndarray):
     return live, px, A, B, C
 
 
-def spans(px: np.ndarray, resolution: int, eps: float = 1e-6):
+def spans(px: np.ndarray, resolution: int, eps: float = RASTER_EPS):
     """Row spans of the pixels whose centres lie in each triangle (edges inclusive, ``eps`` pixels).
 
     ``px : (m, 3, 2)`` corners in pixel units (x right, y down), either winding.
@@ -62,7 +62,7 @@ def spans(px: np.ndarray, resolution: int, eps: float = 1e-6):
     return live[face[ok]], row[ok], c0[ok].astype(np.int64), c1[ok].astype(np.int64)
 
 
-def rasterize(px: np.ndarray, resolution: int, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rasterize(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every covered pixel as ``(face (k,), row (k,), col (k,))`` (see :func:`spans`)."""
     face, row, c0, c1 = spans(px, resolution, eps)
     n = c1 - c0 + 1
@@ -71,7 +71,7 @@ def rasterize(px: np.ndarray, resolution: int, eps: float = 1e-6) -> tuple[np.nd
     return face[rep], row[rep], col
 
 
-def coverage(px: np.ndarray, resolution: int, eps: float = 1e-6) -> np.ndarray:
+def coverage(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> np.ndarray:
     """``(r, r) int``: how many triangles cover each pixel centre (span starts and ends, summed)."""
     _face, row, c0, c1 = spans(px, resolution, eps)
     size = resolution * (resolution + 1)
@@ -80,7 +80,7 @@ def coverage(px: np.ndarray, resolution: int, eps: float = 1e-6) -> np.ndarray:
     return np.cumsum(diff.reshape(resolution, resolution + 1)[:, :-1], axis=1)
 
 
-def silhouette(px: np.ndarray, resolution: int, eps: float = 1e-6) -> np.ndarray:
+def silhouette(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> np.ndarray:
     """``(r, r) float``: 1 where a pixel centre lies in some triangle, else 0; for a stack
     ``px (k, m, 3, 2)`` of ``k`` layouts, ``(k, r, r)``, all rasterised in one call.
 

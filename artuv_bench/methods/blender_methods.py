@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..charts import cut
-from ..geometry import weld
+from ..geometry import UV_COLLAPSED_EXTENT, weld
 from ..mesh import Mesh
 from ..unwrap import UnwrapError
 from ..unwrap.blender import uv_operator
@@ -48,7 +48,7 @@ def _run(method, mesh: Mesh, seams: np.ndarray | None, op: str, **kw) -> Mesh:
     corner = unwrap(welded, Fw, seams)
     flat = corner.reshape(-1, 2)
     finite = np.isfinite(flat).all(axis=1)
-    if not finite.any() or np.ptp(flat[finite], axis=0).min() <= 1e-9:
+    if not finite.any() or np.ptp(flat[finite], axis=0).min() <= UV_COLLAPSED_EXTENT:
         raise MethodError("blender_failed", "Blender left the whole layout collapsed or NaN (its unwrap failed)")
     chart_seams = seams if seams is not None else _own_seams(mesh, Fw, corner)
     Fc, vert_of, labels = cut(Fw, len(welded), chart_seams)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UnwrapError
-from ..geometry import signed_areas_2d, triangle_areas_3d
+from ..geometry import UV_COLLAPSED_EXTENT, signed_areas_2d, triangle_areas_3d
 
 
 
@@ -80,7 +80,7 @@ def check_uv(uv: np.ndarray, F: np.ndarray, backend: str) -> np.ndarray:
     if not np.isfinite(uv).all():
         raise UnwrapError(f"{backend}_nan", "the solver returned NaN or Inf UVs")
     extent = np.ptp(uv, axis=0) if len(uv) else np.zeros(2)
-    if extent.min() <= 1e-9:
+    if extent.min() <= UV_COLLAPSED_EXTENT:
         raise UnwrapError(f"{backend}_failed", f"UVs collapsed (extent {extent.tolist()}): the unwrap did not run")
     if not np.any(np.abs(signed_areas_2d(uv, F)) > 0):
         raise UnwrapError(f"{backend}_failed", "every UV triangle has zero area")
