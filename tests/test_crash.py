@@ -316,3 +316,22 @@ def test_sigterm_stops_the_workers_too(tmp_path):
     assert p.returncode == 130 and "interrupted" in err and "Traceback" not in err
     gone, alive = psutil.wait_procs(workers, timeout=20)
     assert not alive, f"workers still running after SIGTERM: {[w.pid for w in alive]}"
+
+
+def test_the_one_atomic_write_leaves_the_old_file_when_the_writer_fails(tmp_path, monkeypatch):
+    from artuv_bench.store import atomic_file, atomic_write
+
+    target = tmp_path / "a" / "file.bin"
+    assert atomic_write(target, b"old")["bytes"] == 3
+    with pytest.raises(ZeroDivisionError):
+        with atomic_file(target) as fh:
+            fh.write(b"half of the new")
+            1 / 0
+    assert target.read_bytes() == b"old" and sorted(p.name for p in target.parent.iterdir()) == ["file.bin"]
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd) or real(fd))
+    with atomic_file(target) as fh:
+        fh.write(b"new")
+    assert target.read_bytes() == b"new" and len(synced) == 1
+    assert sorted(p.name for p in target.parent.iterdir()) == ["file.bin"]

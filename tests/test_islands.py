@@ -84,3 +84,54 @@ def test_topology_of_annulus_and_closed_surface():
     assert t["boundary_loops"] == 2 and t["euler"] == 0
     tet = np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]])
     assert topology(tet, 4) == {"boundary_loops": 0, "euler": 2, "nonmanifold_edges": 0}
+
+
+# ---------------------------------------------------------------- one definition of islands and seams
+
+
+def _quad(uv_second):
+    """Two triangles sharing the 3D edge (1, 2), each with its own UV vertices (an artist's split file)."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    UV = np.array([[0, 0], [1, 0], [0, 1], *uv_second], float)
+    return Mesh(V, [[0, 1, 2], [2, 1, 3]], UV, [[0, 1, 2], [3, 4, 5]])
+
+
+def test_islands_and_seams_share_the_tolerance():
+    from artuv_bench.charts import uv_seams
+    from artuv_bench.geometry import UV_TOL
+    from artuv_bench.metrics.seams import halfedge_keys, island_labels
+
+    m = _quad([[0, 1 + 1e-7], [1, 0], [1, 1]])   # float noise at vertex 2
+    pos = weld(m.V)[0][m.F]
+    assert uv_seams(m, 0.0).tolist() == [[1, 2]] and face_island_labels(pos, m.corner_uv).tolist() == [0, 1]
+    assert uv_seams(m).tolist() == [] and face_island_labels(pos, m.corner_uv, UV_TOL).tolist() == [0, 0]
+    # the metrics' keys are the same keys (exact)
+    assert island_labels(halfedge_keys(pos, m.corner_uv)[1]).tolist() == [0, 1]
+
+
+def test_a_nan_uv_agrees_with_nothing_not_even_itself():
+    from artuv_bench.charts import uv_seams
+
+    m = _quad([[0, 1], [1, 0], [1, 1]])
+    pos = weld(m.V)[0][m.F]
+    assert uv_seams(m).tolist() == [] and face_island_labels(pos, m.corner_uv).tolist() == [0, 0]
+    m.UV[4] = [np.nan, 0]                         # vertex 1 of the second face
+    assert uv_seams(m).tolist() == [[1, 2]] and face_island_labels(pos, m.corner_uv).tolist() == [0, 1]
+    # a face with a repeated vertex: its edges (0, 1) and (1, 0) through the same NaN corner still differ
+    V = np.array([[0, 0, 0], [1, 0, 0]], float)
+    tri = Mesh(V, [[0, 1, 0]], np.array([[0, 0], [np.nan, 0]]), [[0, 1, 0]])
+    assert uv_seams(tri, 0.0).tolist() == [[0, 1]]
+    tri.UV[1] = [1, 0]
+    assert uv_seams(tri, 0.0).tolist() == []
+
+
+def test_packer_charts_join_at_shared_uv_indices_islands_at_agreeing_edges():
+    from artuv_bench.islands import uv_index_charts
+
+    # two triangles touching at one vertex that shares its UV index: one packer chart, two islands
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
+    F = np.array([[0, 1, 2], [0, 3, 4]])
+    UV = np.array([[0, 0], [1, 0], [0, 1], [-1, 0], [0, -1]], float)
+    face_chart, uv_chart = uv_index_charts(F, len(UV))
+    assert len(set(face_chart.tolist())) == 1 and len(set(uv_chart.tolist())) == 1
+    assert face_island_labels(weld(V)[0][F], UV[F]).tolist() == [0, 1]
