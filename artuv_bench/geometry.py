@@ -4,8 +4,9 @@ Tolerances live here, once: every tolerance of the numeric core (geometry, islan
 overlap, render, metrics), of the curation's cleaning, filter and alignment, and the collapsed-layout
 test of the unwrappers is one of the names below; the modules that use one import it (and may
 re-export it under the name they documented before).  What stays with its module: the Blender chart
-check's thresholds (``methods.chart_check``), solvers' stopping rules, and guards against division
-by zero (``max(x, 1e-300)``), which are no tolerance.
+check's thresholds (``methods.chart_check``), solvers' stopping rules, the metrics' definitional
+parameters (``metrics.definitions``, the seam-matching distance of ``metrics.seam_quality``), and
+guards against division by zero (``max(x, 1e-300)``), which are no tolerance.
 """
 from __future__ import annotations
 
@@ -44,6 +45,9 @@ RASTER_EPS = 1e-6
 #: canonical frame of a layout: a rule decides only between candidates it separates by more
 #: than this, relative to the layout's size (:func:`artuv_bench.align.canonical_angle`)
 ALIGN_REL_TOL = 1e-6
+#: snap-rounding grid of the retry of a union GEOS cannot form exactly, relative to the layout's
+#: extent (:mod:`artuv_bench.metrics.overlap_metrics`)
+UNION_GRID_REL = 1e-9
 
 
 def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import signed_areas_2d
+from ..geometry import UNION_GRID_REL, signed_areas_2d
 from .definitions import OVERLAP_REL_TOL
 
 Pairs = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -72,10 +72,6 @@ def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL
 def _total_uv_area(UV, F) -> float:
     s = np.abs(signed_areas_2d(UV, F))
     return float(s[np.isfinite(s)].sum())
-
-
-#: snap-rounding grid of the retry of a union GEOS cannot form exactly, relative to the layout's extent
-UNION_GRID_REL = 1e-9
 
 
 def robust_union(geoms, extent: float):
