@@ -27,14 +27,8 @@ import itertools
 import numpy as np
 import shapely
 
-from .geometry import signed_areas_2d
-
-#: separating-axis tolerance: a gap of ``-SAT_REL_TOL`` times the pair's size still separates
-SAT_REL_TOL = 1e-9
-#: relative margin of the shared-edge / shared-vertex orientation tests.  Far below
-#: ``SAT_REL_TOL``: a pair they discard is one the separating-axis test discards too
-#: (disjoint interiors, or an overlap thinner than its tolerance), so they change no result.
-_TOPO_EPS = 1e-12
+from .geometry import OVERLAP_REL_TOL, SAT_REL_TOL, signed_areas_2d
+from .geometry import TOPO_EPS as _TOPO_EPS
 #: candidate pairs per batch through the exact tests (bounds the memory)
 _BATCH = 1 << 20
 #: grid cell sides, in median triangle box sides (x is swept inside a cell, so cells are wide)
@@ -476,7 +470,7 @@ class _Triangles:
         return live[a], live[b], inter
 
 
-def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
+def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL,
                       group: np.ndarray | None = None,
                       need: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs ``(i, j)``, ``i < j``, of UV triangles overlapping with positive area, and the areas.
@@ -507,7 +501,7 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6,
 
 
 def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,
-                             rel_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                             rel_tol: float = OVERLAP_REL_TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`overlapping_pairs` of each group's triangles on their own, for all groups at once (many
     charts without a call each): the pairs ``(i, j)``, ``i < j``, within one group that overlap, in
     ``(i, j)`` order, with the same areas as each group's own call gives its pairs."""
@@ -528,6 +522,6 @@ def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,
     return T.measure(batches, rel_tol, cls=cls, rep=rep)
 
 
-def overlap_area(UV: np.ndarray, F: np.ndarray, rel_tol: float = 1e-6) -> float:
+def overlap_area(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL) -> float:
     """Total pairwise overlap area inside one chart (0 for an injective layout)."""
     return float(overlapping_pairs(UV, F, rel_tol)[2].sum())

@@ -22,13 +22,10 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from ..geometry import FOLD_REL_EPS, signed_areas_2d
+from ..geometry import FOLD_REL_EPS, REL_3D_AREA_EPS, UV_AREA_EPS, signed_areas_2d
 from ..overlap import overlapping_pairs, overlapping_pairs_within
 from .base import STATUS_FIELDS, Stage, StageResult, status
 from .split import island_arrays
-
-UV_AREA_EPS = 1e-12   # UV units (a 1e-6 x 1e-6 square): collapsed islands
-REL_3D_AREA_EPS = 1e-12
 
 
 def degenerate_reason(V, F, UV) -> str:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import signed_areas_2d
+from ..geometry import UNION_GRID_REL, signed_areas_2d
 from .definitions import OVERLAP_REL_TOL
 
 Pairs = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -77,10 +77,6 @@ def uv_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
 def _total_uv_area(UV, F, areas: np.ndarray | None = None) -> float:
     s = uv_areas(UV, F) if areas is None else areas
     return float(s[np.isfinite(s)].sum())
-
-
-#: snap-rounding grid of the retry of a union GEOS cannot form exactly, relative to the layout's extent
-UNION_GRID_REL = 1e-9
 
 
 def robust_union(geoms, extent: float):
