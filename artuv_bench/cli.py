@@ -38,7 +38,7 @@ def cmd_curate(args) -> int:
     source = args.source
     try:
         if source is None:
-            from .embedded import write_embedded
+            from .io.embedded import write_embedded
             source = str(write_embedded(out / "embedded-source"))
             print(f"no SOURCE given: curating the embedded default corpus ({source})")
         summary = curate(source, out, cfg, jobs=args.jobs, force=args.force, kind=args.kind,
@@ -48,13 +48,13 @@ def cmd_curate(args) -> int:
     except OSError as exc:  # a write outside the store (card, embedded corpus): one line, not a traceback
         if isinstance(exc, FileNotFoundError):
             raise
-        from .store import StoreError, describe_os_error
+        from .io.store import StoreError, describe_os_error
         raise StoreError(describe_os_error(exc, exc.filename or out)) from exc
     print(_summary_table(summary))
     print(f"\nfinal dataset: {card['final']['islands']} islands from {card['final']['objects']} objects "
           f"-> {out / 'dataset'}  (card: {out / 'dataset_card.md'})")
     if args.gallery:
-        from .gallery import build_gallery
+        from .publish.gallery import build_gallery
         print(f"gallery: {build_gallery(out)['index']}")
     return 0
 
@@ -66,9 +66,9 @@ def _data_root(arg: str | None) -> Path | None:
 
 
 def cmd_evaluate(args) -> int:
-    from .benchmarks import custom, get_benchmark
-    from .evaluate import EvalConfig, evaluate
-    from .packing import PackSettings
+    from .evaluation.benchmarks import custom, get_benchmark
+    from .evaluation.evaluate import EvalConfig, evaluate
+    from .evaluation.packer import PackSettings
 
     if args.benchmark == "custom":
         if not args.folder:
@@ -103,7 +103,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_methods(args) -> int:
-    from .catalog import method_infos
+    from .evaluation.catalog import method_infos
     infos = method_infos()
     wn = max([4] + [len(m.name) for m in infos]) + 1
     wv = max([7] + [len(m.version) for m in infos]) + 1
@@ -114,7 +114,7 @@ def cmd_methods(args) -> int:
 
 
 def cmd_benchmarks(args) -> int:
-    from .benchmarks import BENCHMARKS, get_benchmark, plugin_benchmarks
+    from .evaluation.benchmarks import BENCHMARKS, get_benchmark, plugin_benchmarks
     for name in list(BENCHMARKS) + sorted(plugin_benchmarks()):
         try:
             b = get_benchmark(name)
@@ -166,7 +166,7 @@ def cmd_train(args) -> int:
 
 
 def cmd_gallery(args) -> int:
-    from .gallery import build_gallery
+    from .publish.gallery import build_gallery
 
     g = build_gallery(Path(args.run), args.out, rejected_per_reason=args.rejected_per_reason,
                       max_kept=args.max_kept, seed=args.seed)
@@ -176,7 +176,7 @@ def cmd_gallery(args) -> int:
 
 
 def cmd_leaderboard(args) -> int:
-    from .leaderboard import build
+    from .publish.leaderboard import build
 
     written = build(Path(args.results), Path(args.out), report=not args.no_report, report_meshes=args.report_meshes,
                     gallery=Path(args.gallery) if args.gallery else None)
@@ -190,7 +190,7 @@ def cmd_leaderboard(args) -> int:
 
 def cmd_download(args) -> int:
     """0 when every file is present and verified, 1 when any failed."""
-    from .download import download, plan
+    from .io.download import download, plan
 
     if args.dry_run:
         rows = plan(args.sets, manifest=args.manifest, base_url=args.base_url)
@@ -208,7 +208,7 @@ def cmd_download(args) -> int:
 
 
 def add_download_parser(sub) -> argparse.ArgumentParser:
-    from .download import BASE_URL_ENV, DATA_ENV, DEFAULT_BASE_URL, SET_HELP, SETS
+    from .io.download import BASE_URL_ENV, DATA_ENV, DEFAULT_BASE_URL, SET_HELP, SETS
 
     d = sub.add_parser(
         "download", help="fetch the benchmark's public meshes from their pinned GitHub sources",

@@ -58,11 +58,11 @@ def _spawnable_path():
     Spawned processes start with this process's ``sys.path`` and re-run its main script;
     after ``import bpy`` that path holds ``bpy/<ver>/scripts/modules``, whose ``bpy`` package
     shadows the real module ("No module named '_bpy'") if the script imports bpy at the top.
-    (Inside tasks, :func:`artuv_bench.unwrap.blender._bpy` cleans the path itself.)
+    (Inside tasks, :func:`artuv_bench.solvers.blender._bpy` cleans the path itself.)
     """
     saved = list(sys.path)
 
-    def blenders(p: str) -> bool:  # the same test as artuv_bench.unwrap.blender._clean_inherited_path
+    def blenders(p: str) -> bool:  # the same test as artuv_bench.solvers.blender._clean_inherited_path
         p = p.replace("\\", "/")
         return "/scripts/" in p and ("/bpy/" in p or "blender" in p.lower())
 

@@ -22,7 +22,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from artuv_bench.perfdoc import publish  # noqa: E402
+from artuv_bench.publish.perfdoc import publish  # noqa: E402
 
 
 def grid_island(nx: int, ny: int, bend: float = 0.4):

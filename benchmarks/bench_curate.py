@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 from artuv_bench.config import PIPELINES, load_config  # noqa: E402
 from artuv_bench.curate import runner  # noqa: E402
-from artuv_bench.perfdoc import publish  # noqa: E402
+from artuv_bench.publish.perfdoc import publish  # noqa: E402
 
 
 def run(source: Path, manifest: Path | None, jobs: int, cfg: dict, out: Path) -> tuple[float, dict]:
@@ -44,8 +44,8 @@ def main() -> int:
     cfg = load_config(PIPELINES / "artuv200k.toml")
     tmp = Path(tempfile.mkdtemp(prefix="artuv-bench-"))
     if args.limit:
-        from artuv_bench.loaders import FORMATS
-        from artuv_bench.sources import discover
+        from artuv_bench.io.loaders import FORMATS
+        from artuv_bench.io.sources import discover
         sub = tmp / "subset"
         # the folder source lists every file (buffers, materials, READMEs too): count model files only
         loadable = set(FORMATS.values())

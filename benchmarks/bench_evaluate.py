@@ -9,7 +9,7 @@ unwrap time on the same mesh, measured in the same runs.
 Without --run it reads the results folder that `make leaderboards` fills.  --run first evaluates the
 methods on fam into --results (results already there are reused unless --force: use a fresh folder or
 --force for timings of this code).  --compare times the metrics of xatlas's saved results on every FAM
-mesh (:func:`artuv_bench.evaluate.measure`, CPU time, best of a few) with the code of another checkout
+mesh (:func:`artuv_bench.evaluation.evaluate.measure`, CPU time, best of a few) with the code of another checkout
 and with this one, in alternating processes, and prints the ratio per mesh (written nowhere).
 """
 from __future__ import annotations
@@ -26,7 +26,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from artuv_bench.perfdoc import publish  # noqa: E402
+from artuv_bench.publish.perfdoc import publish  # noqa: E402
 
 METHODS = ["xatlas", "blender-smart", "blender-angle", "blender-conformal", "blender-minstretch", "igl-lscm",
            "igl-slim", "meshlab-voronoi"]
@@ -36,9 +36,9 @@ _TIME_MEASURE = r"""
 import glob, json, sys, time
 import numpy as np
 from pathlib import Path
-from artuv_bench.benchmarks import fam, load_mesh
-from artuv_bench.evaluate import measure
-from artuv_bench.mesh import Mesh
+from artuv_bench.evaluation.benchmarks import fam, load_mesh
+from artuv_bench.evaluation.evaluate import measure
+from artuv_bench.geometry.mesh import Mesh
 results, root, reps = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
 only = set(sys.argv[4].split(",")) if len(sys.argv) > 4 and sys.argv[4] else None
 out = {}

@@ -41,7 +41,7 @@ def worker(split: Path, out: Path) -> dict:
     """Filter every split part with the ``artuv_bench`` first on ``sys.path``; write the parts."""
     from artuv_bench.config import PIPELINES, load_config
     from artuv_bench.curate.filter import Filter
-    from artuv_bench.store import read_part, rows_to_table, write_table
+    from artuv_bench.io.store import read_part, rows_to_table, write_table
 
     cfg = load_config(PIPELINES / "artuv200k.toml")
     stage = Filter()
@@ -64,8 +64,8 @@ def worker(split: Path, out: Path) -> dict:
 
 def subset(source: Path, limit: int, tmp: Path) -> Path:
     """A folder of links to the first ``limit`` model files (a glTF's or OBJ's folder comes with it)."""
-    from artuv_bench.loaders import FORMATS
-    from artuv_bench.sources import discover
+    from artuv_bench.io.loaders import FORMATS
+    from artuv_bench.io.sources import discover
     sub = tmp / "subset"
     loadable = set(FORMATS.values())
     for rec in [r for r in discover(source) if r.format in loadable][:limit]:
@@ -83,8 +83,8 @@ def prepare(source: Path, out: Path, jobs: int) -> int:
     from artuv_bench.config import PIPELINES, load_config
     from artuv_bench.curate import runner
     from artuv_bench.curate.ingest import SOURCE_SCHEMA
-    from artuv_bench.sources import discover
-    from artuv_bench.store import part_name, rows_to_table, write_table
+    from artuv_bench.io.sources import discover
+    from artuv_bench.io.store import part_name, rows_to_table, write_table
 
     cfg = load_config(PIPELINES / "artuv200k.toml")
     records = discover(source)
@@ -130,7 +130,7 @@ def run_worker(package_root: Path, split: Path, out: Path) -> dict:
 
 
 def digests(folder: Path) -> dict[str, str]:
-    from artuv_bench.store import sha256_file
+    from artuv_bench.io.store import sha256_file
     return {p.name: sha256_file(p) for p in sorted(folder.glob("part-*.parquet"))}
 
 
@@ -148,7 +148,7 @@ def main() -> int:
     args = ap.parse_args()
 
     sys.path.insert(0, str(ROOT))
-    from artuv_bench.perfdoc import publish
+    from artuv_bench.publish.perfdoc import publish
 
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-filter-"))
     if args.keep:

@@ -29,9 +29,9 @@ import bpy  # noqa: E402,F401  (before pymeshlab, as in every process)
 from artuv_bench.config import PIPELINES, load_config  # noqa: E402
 from artuv_bench.curate import parsed, runner  # noqa: E402
 from artuv_bench.curate.base import Shard  # noqa: E402
-from artuv_bench.perfdoc import publish  # noqa: E402
-from artuv_bench.sources import discover  # noqa: E402
-from artuv_bench.store import read_part, rows_to_table, write_json, write_table  # noqa: E402
+from artuv_bench.publish.perfdoc import publish  # noqa: E402
+from artuv_bench.io.sources import discover  # noqa: E402
+from artuv_bench.io.store import read_part, rows_to_table, write_json, write_table  # noqa: E402
 
 
 def ingest_split(records, cfg: dict, out: Path, hand_over: bool) -> dict:

@@ -25,8 +25,8 @@ sys.path.insert(0, str(ROOT))
 
 from artuv_bench.config import PIPELINES, load_config  # noqa: E402
 from artuv_bench.curate import runner  # noqa: E402
-from artuv_bench.perfdoc import update_section  # noqa: E402
-from artuv_bench.sources import discover  # noqa: E402
+from artuv_bench.publish.perfdoc import update_section  # noqa: E402
+from artuv_bench.io.sources import discover  # noqa: E402
 
 TARGETS = {"350,000 objects": 350_000, "Objaverse-XL (10M objects)": 10_000_000}
 ISLAND_STAGES = ("split", "filter", "unwrap", "score", "select")
@@ -166,7 +166,7 @@ def main() -> int:
                      f"{n * total_bytes / n_obj / 1e9:,.0f} GB | {-(-n // 16):,} / {-(-n // 256):,} | {fmt_h(check)} |")
     body = "\n".join(lines)
     cmd = f"python benchmarks/bench_scaling.py --objects {args.objects} --cores {','.join(map(str, cores))}"
-    from artuv_bench.evaluate import git_commit
+    from artuv_bench.evaluation.evaluate import git_commit
     body += f"\n\nCommand: `{cmd}` (commit {git_commit()[:7] or '?'}, {time.strftime('%Y-%m-%d')})."
     print(body)
     if args.write:

@@ -30,14 +30,14 @@ import pyarrow.parquet as pq
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from artuv_bench.align import align  # noqa: E402
+from artuv_bench.geometry.align import align  # noqa: E402
 from artuv_bench.config import PIPELINES, load_config  # noqa: E402
 from artuv_bench.curate import runner  # noqa: E402
 from artuv_bench.curate import score as score_mod  # noqa: E402
 from artuv_bench.curate.base import ok_rows, status  # noqa: E402
 from artuv_bench.curate.split import island_arrays  # noqa: E402
-from artuv_bench.perfdoc import publish  # noqa: E402
-from artuv_bench.render import frame, rasterize, render_uv  # noqa: E402
+from artuv_bench.publish.perfdoc import publish  # noqa: E402
+from artuv_bench.geometry.render import frame, rasterize, render_uv  # noqa: E402
 
 PARTS = ("inputs (row lookups, arrays)", "alignment (Horn)", "frame", "rasterising (2 renders)",
          "SSIM: uniform filters (scipy)", "SSIM: rest (map arithmetic, crop, mean)")
@@ -222,7 +222,7 @@ def check_run(run: Path) -> tuple[int, int, int, float]:
     ``(parts, byte-identical parts, rows, max |ssim difference|)``."""
     import json
 
-    from artuv_bench.store import rows_to_table, write_table
+    from artuv_bench.io.store import rows_to_table, write_table
     cfg = json.loads((run / "run.json").read_text())["config"]
     parts = sorted((run / "score").glob("part-*.parquet"))
     same, n_rows, worst = 0, 0, 0.0
@@ -250,7 +250,7 @@ def import_seconds(statement: str) -> float:
 
 
 def subset(source: Path, limit: int, tmp: Path) -> Path:
-    from artuv_bench.sources import discover
+    from artuv_bench.io.sources import discover
     recs = [r for r in discover(source) if "base-meshes" in Path(r.path).parts]
     sub = tmp / "subset"
     for rec in recs[:limit]:
@@ -390,7 +390,7 @@ def main() -> int:
         "exactly 1 or repeats the box's edges there. The full map is rebuilt from the box and averaged as "
         "scikit-image does (same values, same summation order). For 0/1 silhouettes `x * x == x`, so "
         "3 filters instead of 5.",
-        "- Silhouettes (`artuv_bench.render.silhouette`): the rasteriser's row spans (unchanged) are merged "
+        "- Silhouettes (`artuv_bench.geometry.render.silhouette`): the rasteriser's row spans (unchanged) are merged "
         "into runs of the flattened image and the image is laid out run by run (`np.repeat`), instead of "
         "listing and writing every covered pixel; both layouts of an island go through one rasteriser call "
         "(`render_uv` takes a stack of layouts).",

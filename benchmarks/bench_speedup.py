@@ -35,7 +35,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from artuv_bench.perfdoc import publish  # noqa: E402
+from artuv_bench.publish.perfdoc import publish  # noqa: E402
 
 #: the last commit before the issue-15 speed work ("today's code" of that issue)
 BASELINE = "da4f01a"
@@ -90,8 +90,8 @@ def compare_tables(a: Path, b: Path) -> tuple[int, list[str]]:
 
 def subset(source: Path, limit: int, into: Path) -> Path:
     """The first ``limit`` model files of ``source`` (with their folders), as symlinks."""
-    from artuv_bench.loaders import FORMATS
-    from artuv_bench.sources import discover
+    from artuv_bench.io.loaders import FORMATS
+    from artuv_bench.io.sources import discover
 
     loadable = set(FORMATS.values())
     for rec in [r for r in discover(source) if r.format in loadable][:limit]:

@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 
 from artuv_bench.config import PIPELINES, load_config  # noqa: E402
 from artuv_bench.curate.unwrap import Unwrap  # noqa: E402
-from artuv_bench.store import part_name, read_part  # noqa: E402
+from artuv_bench.io.store import part_name, read_part  # noqa: E402
 
 
 def shards_of(folder: Path) -> list[int]:

@@ -8,7 +8,7 @@ Not a speed benchmark: a validation of the dataset's meaning (issue 11).  From e
 kept (ranked by the sha256 of the island id), and for every sampled island computes
 
 - Blender's Minimum Stretch at 10, 25, 50 and 100 iterations and to convergence (the stopping
-  rule of :mod:`artuv_bench.unwrap`), libigl's SLIM to convergence, and libigl's LSCM (two
+  rule of :mod:`artuv_bench.solvers`), libigl's SLIM to convergence, and libigl's LSCM (two
   boundary pins), with the time inside each solver, the scale-free symmetric Dirichlet energy
   and the scale-free ArtUV distortion of each layout;
 - the SSIM to the artist UV of these layouts under every scoring variant of :data:`VARIANTS`
@@ -95,8 +95,8 @@ def island_row(r: dict, only: tuple[str, ...] | None = None) -> dict:
     from artuv_bench.metrics.similarity import ssim_score
     from artuv_bench.curate.split import island_arrays
     from artuv_bench.metrics.distortion import layout_distortion_scale_free as distortion_sf
-    from artuv_bench.unwrap import NotConverged, UnwrapError, sd_energy, unwrap_chart
-    from artuv_bench.unwrap.lscm import lscm
+    from artuv_bench.solvers import NotConverged, UnwrapError, sd_energy, unwrap_chart
+    from artuv_bench.solvers.lscm import lscm
 
     V, F, uv_art = island_arrays(r)
     out = {"island_id": r["island_id"], "object_id": r["object_id"], "corpus": r["corpus"],
@@ -124,7 +124,7 @@ def island_row(r: dict, only: tuple[str, ...] | None = None) -> dict:
                     f"{name}_converged": ok, f"{name}_energy": res.energy,
                     f"{name}_distortion": distortion_sf(V, F, res.uv)})
     try:
-        layouts["lscm"], out["lscm_seconds"] = lscm(V, F)  # artuv_bench.unwrap.lscm
+        layouts["lscm"], out["lscm_seconds"] = lscm(V, F)  # artuv_bench.solvers.lscm
         out["lscm_energy"], out["lscm_distortion"] = sd_energy(V, F, layouts["lscm"]), distortion_sf(V, F, layouts["lscm"])
     except Exception as exc:  # noqa: BLE001 - a failed LSCM is a result
         out["lscm_error"] = type(exc).__name__
@@ -318,7 +318,7 @@ def main(argv=None) -> int:
         "fidelity-backends": ("Blender's Minimum Stretch against libigl's SLIM, both to convergence", backends_table(df)),
         "fidelity-variants": ("Scoring variants and what their band holds", variants_table(df)),
     }
-    from artuv_bench.perfdoc import update_section
+    from artuv_bench.publish.perfdoc import update_section
 
     for k, (title, table) in sections.items():
         body = f"{table}\n\n{where}\n\nCommand: `{command}`."

@@ -6,7 +6,7 @@ import time
 import numpy as np
 
 from artuv_bench.methods import MethodInfo
-from artuv_bench.mesh import Mesh
+from artuv_bench.geometry.mesh import Mesh
 
 
 def _info(name):

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from artuv_bench.align import align, horn_rotation, normalise
+from artuv_bench.geometry.align import align, horn_rotation, normalise
 from artuv_bench.curate.score import ssim_score
-from artuv_bench.render import frame, render_uv
-from artuv_bench.shapes import bent_strip, grid
+from artuv_bench.geometry.render import frame, render_uv
+from artuv_bench.geometry.shapes import bent_strip, grid
 
 
 def rot(deg):
@@ -75,7 +75,7 @@ def test_ssim_drops_for_a_different_shape():
 
 
 def test_coverage_counts_overlapping_triangles():
-    from artuv_bench.render import coverage, rasterize
+    from artuv_bench.geometry.render import coverage, rasterize
     # two 8x8-pixel right triangles; the second shifted right by 4 pixels
     px = np.array([[[0, 0], [8, 0], [0, 8]], [[4, 0], [12, 0], [4, 8]]], float)
     cov = coverage(px, 16)
@@ -90,7 +90,7 @@ def test_coverage_counts_overlapping_triangles():
 
 def _pixel_list_silhouette(px, resolution):
     """The silhouette as render_uv drew it before: every covered pixel listed, then written."""
-    from artuv_bench.render import rasterize
+    from artuv_bench.geometry.render import rasterize
     _face, row, col = rasterize(px, resolution)
     img = np.zeros((resolution, resolution))
     img[row, col] = 1.0
@@ -110,7 +110,7 @@ def _random_triangles(rng, k):
 
 
 def test_silhouette_covers_exactly_the_rasterised_pixels():
-    from artuv_bench.render import silhouette
+    from artuv_bench.geometry.render import silhouette
     rng = np.random.default_rng(7)
     for k in range(300):
         r = int(rng.integers(1, 40))
@@ -136,7 +136,7 @@ def test_render_uv_of_a_stack_is_each_layout_in_one_frame():
 
 def _ssim_cases(rng):
     """Pairs of mostly blank images: silhouettes anywhere (touching the border too), empty, tiny, grey, colour."""
-    from artuv_bench.render import silhouette
+    from artuv_bench.geometry.render import silhouette
 
     def draw(k, r):
         px = _random_triangles(rng, k)

@@ -8,11 +8,11 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parent.parent / "artuv_bench"
 
 #: the core: geometry, meshes, metrics, charts; none of them may import what runs or reports
-CORE = ("artuv_bench.geometry", "artuv_bench.mesh", "artuv_bench.mesh_checks", "artuv_bench.errors",
-        "artuv_bench.charts", "artuv_bench.islands", "artuv_bench.overlap", "artuv_bench.render",
+CORE = ("artuv_bench.geometry", "artuv_bench.geometry.mesh", "artuv_bench.io.checks", "artuv_bench.errors",
+        "artuv_bench.geometry.charts", "artuv_bench.geometry.islands", "artuv_bench.geometry.overlap", "artuv_bench.geometry.render",
         "artuv_bench.metrics")
-ORCHESTRATION = ("artuv_bench.cli", "artuv_bench.evaluate", "artuv_bench.worker", "artuv_bench.leaderboard",
-                 "artuv_bench.report", "artuv_bench.catalog", "artuv_bench.curate.runner", "artuv_bench.gallery")
+ORCHESTRATION = ("artuv_bench.cli", "artuv_bench.evaluation.evaluate", "artuv_bench.evaluation.worker", "artuv_bench.publish.leaderboard",
+                 "artuv_bench.publish.report", "artuv_bench.evaluation.catalog", "artuv_bench.curate.runner", "artuv_bench.publish.gallery")
 
 
 def modules() -> dict[str, Path]:
@@ -87,7 +87,7 @@ def test_the_checker_finds_a_cycle_through_a_function_level_import():
 
 def test_no_import_cycles_in_the_package():
     graph = import_graph()
-    assert len(graph) > 50 and "artuv_bench.worker" in graph["artuv_bench.catalog"]
+    assert len(graph) > 50 and "artuv_bench.evaluation.worker" in graph["artuv_bench.evaluation.catalog"]
     assert cycles(graph) == []
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from artuv_bench.align import canonical_angle, quarter_turn_nearest, rotation
+from artuv_bench.geometry.align import canonical_angle, quarter_turn_nearest, rotation
 from artuv_bench.curate.score import ssim_score
 from artuv_bench.models.artuv.features import aligned_target, canonical_input, canonical_uv
 

@@ -228,7 +228,7 @@ def test_training_excludes_test_objects(tmp_path, monkeypatch):
     got = D.load_islands(cur, exclude_sha256={test_sha})
     assert len(got) == 5 and all(i.object_sha256 != test_sha for i in got)
     # the default exclusion is the artuv benchmark's test split, asserted after filtering
-    import artuv_bench.benchmarks as B
+    import artuv_bench.evaluation.benchmarks as B
     monkeypatch.setattr(B, "artuv_test_objects", lambda n=100: {test_sha})
     assert len(D.load_islands(cur)) == 5
 
@@ -240,7 +240,7 @@ def _train(cur, out, steps, **kw):
 
 
 def test_training_resumes_to_the_same_state(tmp_path, monkeypatch):
-    import artuv_bench.benchmarks as B
+    import artuv_bench.evaluation.benchmarks as B
     monkeypatch.setattr(B, "artuv_test_objects", lambda n=100: set())
     cur, _ = small_corpus(tmp_path)
     _train(cur, tmp_path / "straight", 6)
@@ -313,7 +313,7 @@ def _tiny_weights(path):
 
 
 def two_chart_mesh():
-    from artuv_bench.mesh import Mesh
+    from artuv_bench.geometry.mesh import Mesh
     V, F, uv = grid(5, 0.3)
     seams = np.array([[2, 7], [7, 12], [12, 17], [17, 22]])       # the column x = 0.5 cuts it in two
     return Mesh(V, F, name="grid"), seams
@@ -420,7 +420,7 @@ def test_artuv_method_keeps_blenders_corners_on_a_chart_it_cannot_refine(tmp_pat
     vertex; the chart must keep Blender's layout exactly (no flips), counted as skipped."""
     import trimesh
     from artuv_bench.geometry import signed_areas_2d
-    from artuv_bench.mesh import Mesh
+    from artuv_bench.geometry.mesh import Mesh
     from artuv_bench.methods import get_method
     ring = trimesh.creation.annulus(r_min=0.5, r_max=1.0, height=0.3, sections=16)
     mesh = Mesh(np.asarray(ring.vertices), np.asarray(ring.faces), name="ring")
@@ -439,7 +439,7 @@ def test_identity_pool_adds_islands_minimum_stretch_already_gets_right(tmp_path)
 
     from artuv_bench.config import load_config
     from artuv_bench.curate.runner import curate
-    from artuv_bench.embedded import write_embedded
+    from artuv_bench.io.embedded import write_embedded
     from artuv_bench.models.artuv.data import IDENTITY_MIN_SSIM, load_islands
 
     out = tmp_path / "run"
@@ -482,10 +482,10 @@ def test_loss_weights_calibrate_to_the_requested_shares_at_initialisation():
 
 
 def test_evaluation_saves_the_branch_of_every_chart(tmp_path):
-    from artuv_bench.benchmarks import custom
-    from artuv_bench.evaluate import EvalConfig, evaluate
-    from artuv_bench.shapes import cylinder_three_islands
-    from artuv_bench.writers import save
+    from artuv_bench.evaluation.benchmarks import custom
+    from artuv_bench.evaluation.evaluate import EvalConfig, evaluate
+    from artuv_bench.geometry.shapes import cylinder_three_islands
+    from artuv_bench.io.writers import save
 
     save(cylinder_three_islands(16), tmp_path / "bench" / "cyl.obj")
     cfg = EvalConfig("artuv", custom(tmp_path / "bench", protocol="given_seams"), None, out=tmp_path / "res",
@@ -504,7 +504,7 @@ def test_evaluation_saves_the_branch_of_every_chart(tmp_path):
 
 
 def test_model_card_is_written_from_the_run(tmp_path, monkeypatch):
-    import artuv_bench.benchmarks as B
+    import artuv_bench.evaluation.benchmarks as B
     from artuv_bench.models.artuv.card import write_card
     monkeypatch.setattr(B, "all_test_objects", lambda: set())
     cur, _ = small_corpus(tmp_path)
@@ -521,7 +521,7 @@ def test_inputs_from_another_curation_and_validation_on_every_island(tmp_path, m
 
     from artuv_bench.config import load_config
     from artuv_bench.curate.runner import curate
-    from artuv_bench.embedded import write_embedded
+    from artuv_bench.io.embedded import write_embedded
     from artuv_bench.models.artuv.data import load_islands
 
     src = write_embedded(tmp_path / "src")
@@ -536,7 +536,7 @@ def test_inputs_from_another_curation_and_validation_on_every_island(tmp_path, m
         assert np.array_equal(isl.uv_artist, own[iid].uv_artist)
         assert np.allclose(isl.uv_init, np.asarray(unw[iid], float).reshape(-1, 2))
     # a typo in a model override is an error, not a silent default
-    import artuv_bench.benchmarks as B
+    import artuv_bench.evaluation.benchmarks as B
     monkeypatch.setattr(B, "all_test_objects", lambda: set())
     from artuv_bench.models.artuv.train import TrainConfig, train
     with pytest.raises(ValueError, match="unknown ArtUV config keys"):

@@ -132,10 +132,10 @@ def test_results_come_back_in_input_order_whatever_finishes_first(dask_scheduler
 
 
 def test_a_task_error_reaches_the_caller_as_itself(dask_scheduler, ray_session):
-    from artuv_bench.store import StoreError
+    from artuv_bench.io.store import StoreError
 
     def fail(i):
-        from artuv_bench.store import StoreError
+        from artuv_bench.io.store import StoreError
         if i == 1:
             raise StoreError("disk trouble: do this")
         return i
@@ -169,10 +169,10 @@ def test_bad_engine_settings_are_refused_with_a_clear_error(corpus, tmp_path, ca
 def test_evaluation_rows_are_identical_on_every_engine(tmp_path, dask_scheduler, ray_session):
     """Per-mesh tasks on each engine (each still unwrapping in its own contained subprocess); the default
     path with two jobs is tested in test_evaluate.  Timing metrics differ run to run and are left out."""
-    from artuv_bench.benchmarks import custom
-    from artuv_bench.evaluate import EvalConfig, evaluate
-    from artuv_bench.shapes import cylinder_three_islands
-    from artuv_bench.writers import save
+    from artuv_bench.evaluation.benchmarks import custom
+    from artuv_bench.evaluation.evaluate import EvalConfig, evaluate
+    from artuv_bench.geometry.shapes import cylinder_three_islands
+    from artuv_bench.io.writers import save
 
     folder = tmp_path / "m"
     save(cylinder_three_islands(16), folder / "cyl.obj")

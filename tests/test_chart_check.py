@@ -42,7 +42,7 @@ def test_a_chart_blender_cannot_flatten_whole_is_recorded_not_hidden():
     """A closed cube given no seams is one chart Blender must cut itself: every solver gives one of its
     vertices two UVs, the retry cannot help, and the run says so (the layout is still returned)."""
     from artuv_bench.methods.blender_methods import AngleBased, MinStretch
-    from artuv_bench.shapes import cube_six_islands
+    from artuv_bench.geometry.shapes import cube_six_islands
 
     cube = cube_six_islands()
     for method in (MinStretch(), AngleBased()):
@@ -56,8 +56,8 @@ def test_a_broken_chart_is_unwrapped_again_alone_and_kept_when_the_retry_is_clea
     """The first (whole-mesh) call returns one chart collapsed; the retry of that chart alone is clean:
     it replaces the broken one at the layout's scale, and only the retry count says it happened."""
     import artuv_bench.methods.blender_methods as bm
-    from artuv_bench.charts import split_charts
-    from artuv_bench.shapes import cylinder_three_islands
+    from artuv_bench.geometry.charts import split_charts
+    from artuv_bench.geometry.shapes import cylinder_three_islands
 
     mesh = cylinder_three_islands(12)
     seams = _seams_of(mesh)
@@ -90,14 +90,14 @@ def test_a_broken_chart_is_unwrapped_again_alone_and_kept_when_the_retry_is_clea
 
 
 def _seams_of(mesh):
-    from artuv_bench.charts import uv_seams
+    from artuv_bench.geometry.charts import uv_seams
     return uv_seams(mesh)
 
 
 def test_the_leaderboard_counts_failed_charts_per_method():
     import pandas as pd
 
-    from artuv_bench.leaderboard import _broken_charts_markdown, broken_charts
+    from artuv_bench.publish.leaderboard import _broken_charts_markdown, broken_charts
 
     rows = []
     for mesh, (charts, retried, failed) in {"a": (10, 1, 0), "b": (5, 3, 3)}.items():

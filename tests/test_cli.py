@@ -4,8 +4,8 @@ import json
 import pandas as pd
 
 from artuv_bench.cli import main
-from artuv_bench.shapes import bent_strip, cylinder_three_islands
-from artuv_bench.writers import save
+from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.io.writers import save
 
 
 def test_curate_embedded_default_then_resume(tmp_path, capsys):

@@ -4,8 +4,8 @@ import pytest
 
 from artuv_bench.config import load_config, parse_override
 from artuv_bench.curate.score import placed, ssim_score, unit_box, unit_tile
-from artuv_bench.shapes import bent_strip, grid
-from artuv_bench.unwrap import NotConverged, relative_change, schedule, sd_energy, unwrap_chart
+from artuv_bench.geometry.shapes import bent_strip, grid
+from artuv_bench.solvers import NotConverged, relative_change, schedule, sd_energy, unwrap_chart
 
 
 def rot(deg):
@@ -76,7 +76,7 @@ def test_unconverged_islands_are_dropped_visibly_by_the_stage():
 
     from artuv_bench.curate.split import island_row
     from artuv_bench.curate.unwrap import Unwrap
-    from artuv_bench.islands import split_islands
+    from artuv_bench.geometry.islands import split_islands
 
     m = bent_strip(bend=2.5)
     split = pd.DataFrame([island_row("strip", 0, "", k, isl) for k, isl in enumerate(split_islands(m))])
@@ -161,7 +161,7 @@ def test_validate_names_the_kind_of_difference_and_whether_lscm_reproduces_it():
 
     from artuv_bench.curate.split import island_row
     from artuv_bench.curate.validate import Validate
-    from artuv_bench.islands import Island
+    from artuv_bench.geometry.islands import Island
 
     P, F = grid(8, 3)
     P = P * [3.0, 1.0]
@@ -188,11 +188,11 @@ def test_validate_names_the_kind_of_difference_and_whether_lscm_reproduces_it():
 def test_benchmark_test_objects_never_enter_the_curation(data, tmp_path):
     import shutil
 
-    from artuv_bench.benchmarks import artuv, excluded_objects
+    from artuv_bench.evaluation.benchmarks import artuv, excluded_objects
     from artuv_bench.curate.runner import curate
 
     test_mesh = artuv().meshes[0]
-    other = next(r for r in __import__("artuv_bench.benchmarks", fromlist=["x"])._artist_rows()
+    other = next(r for r in __import__("artuv_bench.evaluation.benchmarks", fromlist=["x"])._artist_rows()
                  if r["sha256"] not in excluded_objects(["artuv"]))
     src = tmp_path / "src"
     src.mkdir()
@@ -214,7 +214,7 @@ def test_dataset_card_reports_yield_per_source_procedure_and_what_the_band_holds
 
     from artuv_bench.curate.card import write_card
     from artuv_bench.curate.runner import curate
-    from artuv_bench.embedded import write_embedded
+    from artuv_bench.io.embedded import write_embedded
 
     src = tmp_path / "src"
     write_embedded(src / "first")

@@ -20,9 +20,9 @@ import pytest
 from artuv_bench.cli import main
 from artuv_bench.config import load_config
 from artuv_bench.curate import runner
-from artuv_bench.shapes import bent_strip, cube_six_islands, cylinder_three_islands, mirrored_pair
-from artuv_bench.store import check_files
-from artuv_bench.writers import save
+from artuv_bench.geometry.shapes import bent_strip, cube_six_islands, cylinder_three_islands, mirrored_pair
+from artuv_bench.io.store import check_files
+from artuv_bench.io.writers import save
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"sources": "object_id", "ingest": "object_id"}
@@ -296,7 +296,7 @@ def test_sigterm_stops_the_workers_too(tmp_path):
 
     import psutil
 
-    from artuv_bench.embedded import write_embedded
+    from artuv_bench.io.embedded import write_embedded
 
     src = write_embedded(tmp_path / "src")
     for k in range(6):  # enough shards for the workers to be busy when the signal comes
@@ -319,7 +319,7 @@ def test_sigterm_stops_the_workers_too(tmp_path):
 
 
 def test_the_one_atomic_write_leaves_the_old_file_when_the_writer_fails(tmp_path, monkeypatch):
-    from artuv_bench.store import atomic_file, atomic_write
+    from artuv_bench.io.store import atomic_file, atomic_write
 
     target = tmp_path / "a" / "file.bin"
     assert atomic_write(target, b"old")["bytes"] == 3

@@ -10,8 +10,8 @@ import pytest
 from artuv_bench.curate import runner
 from artuv_bench.curate.card import write_card
 from artuv_bench.curate.unwrap import Unwrap
-from artuv_bench.shapes import bent_strip, cube_six_islands, cylinder_three_islands, mirrored_pair
-from artuv_bench.writers import save
+from artuv_bench.geometry.shapes import bent_strip, cube_six_islands, cylinder_three_islands, mirrored_pair
+from artuv_bench.io.writers import save
 
 BAD = {
     "bad/truncated.glb": "load_error",

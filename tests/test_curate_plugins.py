@@ -10,8 +10,8 @@ from artuv_bench.config import load_config
 from artuv_bench.curate import runner
 from artuv_bench.curate.base import STATUS_FIELDS, Stage, StageResult
 from artuv_bench.curate.plugins import StageError, pipeline
-from artuv_bench.shapes import bent_strip, cylinder_three_islands
-from artuv_bench.writers import save
+from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.io.writers import save
 
 ROWS = pa.schema([("island_id", pa.string()), ("object_id", pa.string()), *STATUS_FIELDS])
 

@@ -6,10 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from artuv_bench.benchmarks import custom
-from artuv_bench.evaluate import ALL_METRICS, EvalConfig, evaluate
-from artuv_bench.shapes import bent_strip, cylinder_three_islands
-from artuv_bench.writers import save
+from artuv_bench.evaluation.benchmarks import custom
+from artuv_bench.evaluation.evaluate import ALL_METRICS, EvalConfig, evaluate
+from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.io.writers import save
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,7 @@ def test_entry_point_plugins_are_found(folder, tmp_path, monkeypatch):
     (dist / "entry_points.txt").write_text("[artuv_bench.methods]\nfake-planar = tests.plugins:Planar\n")
     monkeypatch.syspath_prepend(str(site))
     monkeypatch.setenv("PYTHONPATH", str(site))
-    from artuv_bench.catalog import method_infos
+    from artuv_bench.evaluation.catalog import method_infos
     assert "planar" in {m.name for m in method_infos()}
     rec, df = run(folder, tmp_path / "ep", "fake-planar")
     assert rec["counts"]["ok"] == 2
@@ -124,9 +124,9 @@ def test_entry_point_plugins_are_found(folder, tmp_path, monkeypatch):
 
 def test_packing_keeps_mirrored_and_tiny_charts_apart():
     from artuv_bench.metrics import compute_metrics
-    from artuv_bench.mesh import Mesh
-    from artuv_bench.packing import PackSettings, pack
-    from artuv_bench.shapes import grid
+    from artuv_bench.geometry.mesh import Mesh
+    from artuv_bench.evaluation.packer import PackSettings, pack
+    from artuv_bench.geometry.shapes import grid
     P, F = grid(2)
     charts, faces = [], []
     for k in range(40):  # 40 tiny charts (1e-4 wide), every other one mirrored
@@ -186,7 +186,7 @@ def test_a_plugin_module_in_the_current_folder_is_found_by_the_worker(folder, tm
     (work / "mymethod_local.py").write_text(textwrap.dedent('''
         import numpy as np
         from artuv_bench.methods import MethodInfo
-        from artuv_bench.mesh import Mesh
+        from artuv_bench.geometry.mesh import Mesh
 
         class Mine:
             info = MethodInfo("mine", "7", False, "a user's method", "MIT")
@@ -216,7 +216,7 @@ def test_seam_providers_are_evaluated_like_methods_through_the_results_folder(fo
     with pytest.raises(ValueError, match="built-in provider"):
         run(folder, tmp_path / "c", "seams:nonsense", protocol="given_seams")
     # the leaderboard writes seams.md from these entries and keeps them out of the method tables
-    from artuv_bench.leaderboard import build
+    from artuv_bench.publish.leaderboard import build
     run(folder, tmp_path, "xatlas", protocol="given_seams")
     written = build(tmp_path, tmp_path / "lb", report=False)
     md = written["seams"].read_text()
@@ -237,7 +237,7 @@ def _wrap(module, attr, kind):
     setattr(module, attr, logged)
 
 class _Finder(importlib.abc.MetaPathFinder):
-    targets = {"artuv_bench.loaders": ("load_object", "load"), "artuv_bench.store": ("sha256_file", "hash")}
+    targets = {"artuv_bench.io.loaders": ("load_object", "load"), "artuv_bench.io.store": ("sha256_file", "hash")}
 
     def find_spec(self, name, path, target=None):
         if name not in self.targets:
@@ -268,8 +268,8 @@ def test_each_process_reads_each_mesh_once(folder, tmp_path):
     log = tmp_path / "reads.log"
     code = textwrap.dedent(f"""
         from pathlib import Path
-        from artuv_bench.benchmarks import custom
-        from artuv_bench.evaluate import EvalConfig, evaluate
+        from artuv_bench.evaluation.benchmarks import custom
+        from artuv_bench.evaluation.evaluate import EvalConfig, evaluate
         for method in ("igl-lscm", "xatlas"):  # igl-lscm needs seams: the worker's seam cache is keyed by the hash
             rec = evaluate(EvalConfig(method, custom({str(folder)!r}, protocol="given_seams"), None,
                                       out=Path({str(tmp_path / "res")!r}) / method, timeout=120), progress=False)

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from artuv_bench.shapes import bent_strip, cylinder_three_islands
-from artuv_bench.writers import save
+from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.io.writers import save
 
 GUIDE = Path(__file__).resolve().parent.parent / "docs" / "extending.md"
 BIN = Path(sys.executable).parent
@@ -57,7 +57,7 @@ def test_the_extension_guide_runs_as_written(tmp_path):
     assert set(fill.index) == {"cyl", "strip"} and ((fill > 0) & (fill <= 1)).all()
     assert (work / "results" / "custom" / "blender-angle").is_dir()
     # the extra metric is a column of the leaderboard, with its direction
-    from artuv_bench.leaderboard import build
+    from artuv_bench.publish.leaderboard import build
     build(work / "results", work / "lb2", report=False)
     assert "box_fill ↑" in (work / "lb2" / "custom.md").read_text()
 

@@ -5,8 +5,8 @@ import pandas as pd
 
 from artuv_bench.curate.filter import Filter
 from artuv_bench.curate.split import island_row
-from artuv_bench.islands import Island, split_islands
-from artuv_bench.shapes import cube_six_islands, grid, mirrored_pair
+from artuv_bench.geometry.islands import Island, split_islands
+from artuv_bench.geometry.shapes import cube_six_islands, grid, mirrored_pair
 
 
 def sheet(n=4, uv=None):

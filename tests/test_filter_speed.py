@@ -17,9 +17,9 @@ from artuv_bench import overlap
 from artuv_bench.curate.filter import Filter, degenerate_reasons, folded_counts, run_sums
 from artuv_bench.curate.split import island_arrays, island_row
 from artuv_bench.geometry import folded_faces, signed_areas_2d
-from artuv_bench.islands import Island
-from artuv_bench.overlap import overlapping_pairs, overlapping_pairs_within, separated
-from artuv_bench.shapes import grid
+from artuv_bench.geometry.islands import Island
+from artuv_bench.geometry.overlap import overlapping_pairs, overlapping_pairs_within, separated
+from artuv_bench.geometry.shapes import grid
 
 #: (_SMALL, _STACKED): the default, the grid for everything, the classes for everything, never the classes
 PATHS = [(96, 0.5), (0, 0.5), (0, 1.0), (0, 0.0), (10 ** 9, 0.5)]

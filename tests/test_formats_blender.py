@@ -2,7 +2,7 @@
 
 Tiny meshes are built in code with bpy (imported by conftest), written with Blender's exporters
 and read back with the project's loader, which imports them in a child process
-(:mod:`artuv_bench.blender_import`).  Files of one test share a folder, so they share one child.
+(:mod:`artuv_bench.io.blender_import`).  Files of one test share a folder, so they share one child.
 """
 import json
 import math
@@ -16,12 +16,12 @@ import bpy
 
 from artuv_bench import blender_import as bi
 from artuv_bench.curate.ingest import Ingest
-from artuv_bench.loaders import FORMATS, load_object
-from artuv_bench.mesh import MeshError
-from artuv_bench.sandbox import landlock_abi
-from artuv_bench.shapes import bent_strip
-from artuv_bench.sources import discover
-from artuv_bench.writers import save
+from artuv_bench.io.loaders import FORMATS, load_object
+from artuv_bench.geometry.mesh import MeshError
+from artuv_bench.evaluation.sandbox import landlock_abi
+from artuv_bench.geometry.shapes import bent_strip
+from artuv_bench.io.sources import discover
+from artuv_bench.io.writers import save
 
 # a 3 x 2 grid as four triangles; the right column's UVs are shifted: a seam down the middle
 GRID_V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0], [1, 1, 0], [2, 1, 0]], float)

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from artuv_bench.loaders import FORMATS, format_of, load_object
-from artuv_bench.mesh import MeshError
+from artuv_bench.io.loaders import FORMATS, format_of, load_object
+from artuv_bench.geometry.mesh import MeshError
 
 JSON_CHUNK, BIN_CHUNK = 0x4E4F534A, 0x004E4942
 FLOAT, UINT32, UINT16, INT16 = 5126, 5125, 5123, 5122

@@ -19,10 +19,10 @@ from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from artuv_bench.islands import face_island_labels, split_islands
+from artuv_bench.geometry.islands import face_island_labels, split_islands
 from artuv_bench.geometry import weld
-from artuv_bench.loaders import load_object
-from artuv_bench.mesh import Mesh, MeshError
+from artuv_bench.io.loaders import load_object
+from artuv_bench.geometry.mesh import Mesh, MeshError
 from tests import hostile
 
 pytestmark = pytest.mark.filterwarnings("ignore:string or file could not be read:DeprecationWarning")  # trimesh

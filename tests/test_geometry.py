@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from artuv_bench.geometry import folded_faces, orientation, signed_areas_2d, triangle_areas_3d
-from artuv_bench.overlap import overlap_area, overlapping_pairs
-from artuv_bench.shapes import grid
+from artuv_bench.geometry.overlap import overlap_area, overlapping_pairs
+from artuv_bench.geometry.shapes import grid
 
 
 def test_areas():
@@ -197,7 +197,7 @@ def test_overlapping_pairs_stacks_and_mixed_sizes():
 
 
 def test_separated_detects_touching_and_overlap():
-    from artuv_bench.overlap import separated
+    from artuv_bench.geometry.overlap import separated
     A = np.array([[[0, 0], [1, 0], [0, 1]]] * 4, float)
     B = np.array([[[1, 0], [0, 1], [1, 1]],          # shares an edge
                   [[1, 0], [2, 0], [1, 1]],          # shares a vertex
@@ -207,7 +207,7 @@ def test_separated_detects_touching_and_overlap():
 
 
 def test_box_pairs_match_brute_force():
-    from artuv_bench.overlap import _box_pairs
+    from artuv_bench.geometry.overlap import _box_pairs
     rng = np.random.default_rng(1)
     lo = rng.uniform(0, 1, size=(400, 2))
     w = 10 ** rng.uniform(-3, -0.3, size=(400, 2))

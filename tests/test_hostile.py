@@ -10,11 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from artuv_bench.benchmarks import load_mesh
-from artuv_bench.loaders import FORMATS, load_object
-from artuv_bench.mesh import MeshError
-from artuv_bench.shapes import bent_strip
-from artuv_bench.writers import save
+from artuv_bench.evaluation.benchmarks import load_mesh
+from artuv_bench.io.loaders import FORMATS, load_object
+from artuv_bench.geometry.mesh import MeshError
+from artuv_bench.geometry.shapes import bent_strip
+from artuv_bench.io.writers import save
 
 from tests import hostile
 from tests.hostile import MAX_FACES, MAX_FILE_BYTES
@@ -163,8 +163,8 @@ def test_a_curation_run_over_the_corpus_gives_each_file_its_reason(corpus, tmp_p
 
 
 def test_an_evaluation_of_a_hostile_mesh_is_a_failure_row_with_its_reason(corpus, tmp_path):
-    from artuv_bench.benchmarks import custom
-    from artuv_bench.evaluate import EvalConfig, evaluate
+    from artuv_bench.evaluation.benchmarks import custom
+    from artuv_bench.evaluation.evaluate import EvalConfig, evaluate
 
     root, _ = corpus
     folder = tmp_path / "bench"

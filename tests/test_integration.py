@@ -6,11 +6,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from artuv_bench.benchmarks import artuv_test_objects
+from artuv_bench.evaluation.benchmarks import artuv_test_objects
 from artuv_bench.curate import runner
 from artuv_bench.curate.score import Score
-from artuv_bench.islands import split_islands
-from artuv_bench.loaders import FORMATS, load_object
+from artuv_bench.geometry.islands import split_islands
+from artuv_bench.io.loaders import FORMATS, load_object
 
 pytestmark = pytest.mark.integration
 

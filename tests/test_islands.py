@@ -1,9 +1,9 @@
 import numpy as np
 
-from artuv_bench.islands import face_island_labels, split_islands, topology
+from artuv_bench.geometry.islands import face_island_labels, split_islands, topology
 from artuv_bench.geometry import weld
-from artuv_bench.mesh import Mesh
-from artuv_bench.shapes import bent_strip, cube_six_islands, cylinder_three_islands, grid, mirrored_pair
+from artuv_bench.geometry.mesh import Mesh
+from artuv_bench.geometry.shapes import bent_strip, cube_six_islands, cylinder_three_islands, grid, mirrored_pair
 
 
 def test_cube_has_six_islands_of_four_vertices():
@@ -90,7 +90,7 @@ def test_topology_many_equals_topology_one_by_one():
     """The stacked computation of the split stage against :func:`topology` per mesh: annulus (2 loops),
     closed tetrahedron (0 loops), a "book" of three faces on one edge (non-manifold), a mesh with an
     unused vertex, an empty mesh, and the islands of the built-in shapes."""
-    from artuv_bench.islands import topology_many
+    from artuv_bench.geometry.islands import topology_many
 
     P, F = grid(4)
     keep = np.ones(len(F), bool)
@@ -120,7 +120,7 @@ def _quad(uv_second):
 
 
 def test_islands_and_seams_share_the_tolerance():
-    from artuv_bench.charts import uv_seams
+    from artuv_bench.geometry.charts import uv_seams
     from artuv_bench.geometry import UV_TOL
     from artuv_bench.metrics.seams import halfedge_keys, island_labels
 
@@ -133,7 +133,7 @@ def test_islands_and_seams_share_the_tolerance():
 
 
 def test_a_nan_uv_agrees_with_nothing_not_even_itself():
-    from artuv_bench.charts import uv_seams
+    from artuv_bench.geometry.charts import uv_seams
 
     m = _quad([[0, 1], [1, 0], [1, 1]])
     pos = weld(m.V)[0][m.F]
@@ -149,7 +149,7 @@ def test_a_nan_uv_agrees_with_nothing_not_even_itself():
 
 
 def test_packer_charts_join_at_shared_uv_indices_islands_at_agreeing_edges():
-    from artuv_bench.islands import uv_index_charts
+    from artuv_bench.geometry.islands import uv_index_charts
 
     # two triangles touching at one vertex that shares its UV index: one packer chart, two islands
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)

@@ -9,8 +9,8 @@ import pandas as pd
 import pyarrow as pa
 import pytest
 
-from artuv_bench.evaluate import RESULT_SCHEMA
-from artuv_bench.leaderboard import MISSING, aggregate, build, load_results, per_mesh
+from artuv_bench.evaluation.evaluate import RESULT_SCHEMA
+from artuv_bench.publish.leaderboard import MISSING, aggregate, build, load_results, per_mesh
 
 
 def write_results(root: Path, method: str, values: dict, failed: dict | None = None, bench="fam", version="1"):
@@ -65,7 +65,7 @@ def test_aggregates_ranks_means_medians_and_missing(results):
 
 
 def test_main_metric_comes_from_the_benchmark_and_the_registry(results):
-    from artuv_bench.leaderboard import main_metric
+    from artuv_bench.publish.leaderboard import main_metric
     assert main_metric("fam") == "distortion" and main_metric("artuv") == "distortion_scale_free"
     runs = {("custom", "m", "c"): {"benchmark": {"main_metric": "utilization"}}}
     assert main_metric("custom", runs) == "utilization"
@@ -131,10 +131,10 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)")
 def test_report_loads_in_headless_chromium(tmp_path, monkeypatch):
-    from artuv_bench.benchmarks import custom
-    from artuv_bench.evaluate import EvalConfig, evaluate
-    from artuv_bench.shapes import bent_strip, cylinder_three_islands
-    from artuv_bench.writers import save
+    from artuv_bench.evaluation.benchmarks import custom
+    from artuv_bench.evaluation.evaluate import EvalConfig, evaluate
+    from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
+    from artuv_bench.io.writers import save
 
     folder = tmp_path / "meshes"
     save(cylinder_three_islands(16), folder / "cyl.obj")
@@ -176,7 +176,7 @@ def test_report_loads_in_headless_chromium(tmp_path, monkeypatch):
 
 
 def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
-    from artuv_bench.leaderboard import paired
+    from artuv_bench.publish.leaderboard import paired
     root = tmp_path / "results"
     write_results(root, "artuv", {"m1": {"ssim_artist": 0.9, "distortion": 1.0, "artuv_fallback_charts": 2},
                                   "m2": {"ssim_artist": 0.5, "distortion": 3.0, "artuv_fallback_charts": 1},
@@ -197,7 +197,7 @@ def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
     assert "`artuv` against its initialisation `blender-minstretch`" in md
     assert "Charts over all meshes: fallback_charts 3." in md
     # by band of the initialisation's ssim_artist: m1 (0.8) is in "0.8 to 0.95", m2 (0.6) "below 0.8"
-    from artuv_bench.leaderboard import paired_by_band
+    from artuv_bench.publish.leaderboard import paired_by_band
     b = paired_by_band(df, "artuv", "artuv", "blender-minstretch", ["ssim_artist"]).set_index("band")
     assert set(b.index) == {"below 0.8", "0.8 to 0.95"}
     assert (b.loc["below 0.8", "n"], b.loc["below 0.8", "worse"]) == (1, 1)
@@ -206,7 +206,7 @@ def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
 
 
 def test_published_paths_are_relative_to_the_data_root_or_the_repo(tmp_path):
-    from artuv_bench.perfdoc import relative_paths
+    from artuv_bench.publish.perfdoc import relative_paths
 
     repo, data = tmp_path / "repo", tmp_path / "shared" / "data"
     (repo / "runs").mkdir(parents=True)

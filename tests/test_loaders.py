@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from artuv_bench.loaders import format_of, load_object
-from artuv_bench.mesh import MeshError
-from artuv_bench.shapes import bent_strip, cylinder_three_islands
-from artuv_bench.writers import save, to_trimesh
+from artuv_bench.io.loaders import format_of, load_object
+from artuv_bench.geometry.mesh import MeshError
+from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.io.writers import save, to_trimesh
 
 
 def test_scene_nodes_are_flattened_with_their_transforms(tmp_path):
@@ -42,7 +42,7 @@ def test_duplicate_and_degenerate_faces_are_removed_and_counted(tmp_path):
     m = bent_strip()
     F = np.concatenate([m.F, m.F[:3], [[0, 0, 1]]])
     V = m.V
-    from artuv_bench.mesh import Mesh
+    from artuv_bench.geometry.mesh import Mesh
     path = save(Mesh(V, F, m.UV), tmp_path / "dup.ply")
     (p,) = load_object(path)
     assert len(p.F) == len(m.F)

@@ -4,12 +4,12 @@ import pytest
 
 from artuv_bench.geometry import signed_areas_2d
 from artuv_bench.metrics import compute_metrics
-from artuv_bench.catalog import method_infos
+from artuv_bench.evaluation.catalog import method_infos
 from artuv_bench.methods import BUILTIN, MethodError, get_method
-from artuv_bench.charts import uv_seams
+from artuv_bench.geometry.charts import uv_seams
 from artuv_bench.methods.external import read_obj_uv, write_obj
-from artuv_bench.mesh import Mesh
-from artuv_bench.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.geometry.mesh import Mesh
+from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
 
 
 def closed_cylinder():
@@ -80,9 +80,9 @@ def test_obj_exchange_round_trip(tmp_path):
 
 
 def test_cutting_along_uv_seams_recovers_the_artist_charts():
-    from artuv_bench.islands import split_islands
-    from artuv_bench.charts import split_charts
-    from artuv_bench.shapes import cube_six_islands, mirrored_pair
+    from artuv_bench.geometry.islands import split_islands
+    from artuv_bench.geometry.charts import split_charts
+    from artuv_bench.geometry.shapes import cube_six_islands, mirrored_pair
     for m in (cylinder_three_islands(16), cube_six_islands(), mirrored_pair()):
         charts = split_charts(m, uv_seams(m))
         islands = split_islands(m)
@@ -115,7 +115,7 @@ def test_a_libigl_lscm_that_raises_is_the_reason_lscm_failed(monkeypatch):
     reason ``lscm_failed``, not the generic ``exception`` (the rows said ``exception`` before)."""
     import igl
 
-    from artuv_bench.charts import split_charts, uv_seams
+    from artuv_bench.geometry.charts import split_charts, uv_seams
 
     def broken(*a, **k):
         raise RuntimeError("igl::lscm failed")

@@ -6,16 +6,16 @@ import sys
 import numpy as np
 import pytest
 
-from artuv_bench.islands import face_island_labels
+from artuv_bench.geometry.islands import face_island_labels
 from artuv_bench.geometry import weld
-from artuv_bench.mesh import Mesh
+from artuv_bench.geometry.mesh import Mesh
 from artuv_bench.metrics import METRICS, MetricInfo, compute_metrics
 from artuv_bench.metrics import distortion as D
 from artuv_bench.metrics.jacobian import face_jacobians, mesh_jacobians, singular_values
 from artuv_bench.metrics.neatness import chart_rectangles
-from artuv_bench.metrics.packing import clipped_areas, utilization
+from artuv_bench.metrics.utilization import clipped_areas, utilization
 from artuv_bench.metrics.seams import halfedge_keys, island_labels
-from artuv_bench.shapes import all_shapes, cube_six_islands, cylinder_three_islands, grid
+from artuv_bench.geometry.shapes import all_shapes, cube_six_islands, cylinder_three_islands, grid
 
 PHI = (1 + math.sqrt(5)) / 2
 
@@ -384,7 +384,7 @@ def test_utilization_of_known_packings():
 
 
 def test_utilization_of_a_mesh_matches_rasterised_coverage():
-    from artuv_bench.render import coverage
+    from artuv_bench.geometry.render import coverage
 
     rng = np.random.default_rng(9)
     centre = rng.uniform(-0.1, 1.1, size=(60, 1, 2))

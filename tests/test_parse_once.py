@@ -14,9 +14,9 @@ import pytest
 from artuv_bench import loaders
 from artuv_bench.curate import parsed, runner
 from artuv_bench.curate.split import Split
-from artuv_bench.shapes import bent_strip
-from artuv_bench.store import rows_to_table, write_table
-from artuv_bench.writers import save
+from artuv_bench.geometry.shapes import bent_strip
+from artuv_bench.io.store import rows_to_table, write_table
+from artuv_bench.io.writers import save
 
 # a curation that stops mattering after split: every island is a fragment, nothing is unwrapped
 FAST = {"filter": {"min_vertices": 10 ** 9}}

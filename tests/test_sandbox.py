@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 
 from artuv_bench import sandbox
-from artuv_bench.benchmarks import custom
-from artuv_bench.evaluate import EvalConfig, evaluate
-from artuv_bench.shapes import cylinder_three_islands
-from artuv_bench.worker import run_worker
-from artuv_bench.writers import save
+from artuv_bench.evaluation.benchmarks import custom
+from artuv_bench.evaluation.evaluate import EvalConfig, evaluate
+from artuv_bench.geometry.shapes import cylinder_three_islands
+from artuv_bench.evaluation.worker import run_worker
+from artuv_bench.io.writers import save
 
 ROOT = Path(__file__).resolve().parent.parent
 ABI = sandbox.landlock_abi()

@@ -6,14 +6,14 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from artuv_bench.cutgraph import chart_topology, repair_cuts
-from artuv_bench.islands import edge_counts
+from artuv_bench.geometry.cutgraph import chart_topology, repair_cuts
+from artuv_bench.geometry.islands import edge_counts
 from artuv_bench.geometry import weld
 from artuv_bench.methods import MethodError
-from artuv_bench.charts import cut, edge_keys, split_charts, uv_seams
-from artuv_bench.mesh import Mesh
+from artuv_bench.geometry.charts import cut, edge_keys, split_charts, uv_seams
+from artuv_bench.geometry.mesh import Mesh
 from artuv_bench.metrics.seam_quality import seam_quality
-from artuv_bench.shapes import cube_six_islands, cylinder_three_islands, grid
+from artuv_bench.geometry.shapes import cube_six_islands, cylinder_three_islands, grid
 
 NONE = np.zeros((0, 2), np.int64)
 
@@ -164,7 +164,7 @@ def test_cut_repair_on_real_meshes_with_random_partial_seams(data):
 # ---------------------------------------------------------------- providers
 
 def test_registry_and_protocol():
-    from artuv_bench.seams import DEFAULT_FULL, PROVIDERS, SeamProvider, get_provider
+    from artuv_bench.evaluation.seam_providers import DEFAULT_FULL, PROVIDERS, SeamProvider, get_provider
 
     assert sorted(PROVIDERS) == ["artist", "blender-smart", "seamgpt", "vsa", "xatlas"] and DEFAULT_FULL in PROVIDERS
     assert {n for n, i in PROVIDERS.items() if i.repaired} == {"seamgpt", "vsa"}
@@ -183,7 +183,7 @@ def test_seamgpt_without_its_module_is_a_method_error(monkeypatch):
     import dataclasses
 
     from artuv_bench import seams
-    from artuv_bench.seams import provide
+    from artuv_bench.evaluation.seam_providers import provide
 
     gone = dataclasses.replace(seams.PROVIDERS["seamgpt"], loader="artuv_bench.models.seamgpt.gone:SeamGPTProvider")
     monkeypatch.setitem(seams.PROVIDERS, "seamgpt", gone)
@@ -192,7 +192,7 @@ def test_seamgpt_without_its_module_is_a_method_error(monkeypatch):
 
 
 def test_artist_provider_and_provide():
-    from artuv_bench.seams import provide
+    from artuv_bench.evaluation.seam_providers import provide
 
     m = cylinder_three_islands(12)
     assert keyset(provide("artist", m), m.V) == keyset(uv_seams(m), m.V)
@@ -203,7 +203,7 @@ def test_artist_provider_and_provide():
 
 
 def test_vsa_cuts_a_cube_into_its_sides():
-    from artuv_bench.segmentation import label_seams, vsa_labels
+    from artuv_bench.geometry.segmentation import label_seams, vsa_labels
 
     box = trimesh.creation.box()
     normals = np.round(box.face_normals).astype(int)
@@ -222,7 +222,7 @@ def test_vsa_cuts_a_cube_into_its_sides():
 @pytest.mark.parametrize("mesh", [lambda: trimesh.creation.icosphere(2), torus, lambda: trimesh.creation.annulus(
     0.5, 1.0, 0.5, sections=12)])
 def test_vsa_provider_charts_are_disks(mesh):
-    from artuv_bench.seams import provide
+    from artuv_bench.evaluation.seam_providers import provide
 
     m = mesh()
     V, F = (m.vertices, m.faces) if hasattr(m, "vertices") else m
@@ -266,7 +266,7 @@ def test_seam_quality_on_a_grid_shifted_by_one_row():
 
 
 def test_seam_cache_key_changes_with_the_provider_version_and_options():
-    from artuv_bench.seams import PROVIDERS, ProviderInfo, cache_key
+    from artuv_bench.evaluation.seam_providers import PROVIDERS, ProviderInfo, cache_key
 
     class Fake:
         def __init__(self, version):
@@ -284,7 +284,7 @@ def test_seam_cache_key_changes_with_the_provider_version_and_options():
 def test_worker_seam_cache_recomputes_when_the_provider_changes(tmp_path, monkeypatch):
     from artuv_bench import seams as S
     from artuv_bench import worker
-    from artuv_bench.shapes import cube_six_islands
+    from artuv_bench.geometry.shapes import cube_six_islands
 
     mesh = cube_six_islands()
     mesh_file = tmp_path / "m.bin"

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 from artuv_bench.geometry import weld
-from artuv_bench.charts import edge_keys, split_charts, uv_seams
-from artuv_bench.mesh import Mesh
+from artuv_bench.geometry.charts import edge_keys, split_charts, uv_seams
+from artuv_bench.geometry.mesh import Mesh
 from artuv_bench.models.seamgpt import tokens as T
-from artuv_bench.shapes import cube_six_islands, cylinder_three_islands, grid
+from artuv_bench.geometry.shapes import cube_six_islands, cylinder_three_islands, grid
 
 
 def keyset(seams, V):
@@ -120,7 +120,7 @@ def test_malformed_sequences_never_raise():
 
 
 def test_round_trip_on_real_artist_meshes(data):
-    from artuv_bench.benchmarks import load_mesh
+    from artuv_bench.evaluation.benchmarks import load_mesh
 
     # exact on these (no two used vertices share a 10-bit cell near a seam) ...
     for name in ("360_twist", "acorn", "bowling_pin", "capsule"):

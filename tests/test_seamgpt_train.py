@@ -13,9 +13,9 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from artuv_bench.mesh import Mesh
+from artuv_bench.geometry.mesh import Mesh
 from artuv_bench.methods import MethodError
-from artuv_bench.charts import split_charts
+from artuv_bench.geometry.charts import split_charts
 from artuv_bench.models.checkpoint import CheckpointError, save_checkpoint
 from artuv_bench.models.seamgpt.model import SeamGPT, SeamGPTConfig
 
@@ -104,7 +104,7 @@ def corpus(root):
 
 @pytest.fixture
 def tiny_corpus(tmp_path, monkeypatch):
-    import artuv_bench.benchmarks as B
+    import artuv_bench.evaluation.benchmarks as B
 
     cur, shas = corpus(tmp_path)
     monkeypatch.setattr(B, "artuv_test_objects", lambda n=100: {shas["tall_tube"]})  # "tall_tube" is a test object
@@ -251,9 +251,9 @@ def closed_sphere(n=6):
 
 @pytest.mark.parametrize("decoding", [{"temperature": 0.0}, {"temperature": 1.0, "top_k": None, "seed": 2}])
 def test_provider_charts_are_disks(tmp_path, decoding):
-    from artuv_bench.cutgraph import repair_cuts
+    from artuv_bench.geometry.cutgraph import repair_cuts
     from artuv_bench.models.seamgpt.provider import SeamGPTProvider
-    from artuv_bench.seams import SeamProvider, seams_of
+    from artuv_bench.evaluation.seam_providers import SeamProvider, seams_of
 
     p = SeamGPTProvider(weights=tiny_checkpoint(tmp_path / "tiny.pt"), max_len=32, **decoding)
     assert isinstance(p, SeamProvider) and p.info.name == "seamgpt" and p.info.repaired
@@ -275,7 +275,7 @@ def test_provider_charts_are_disks(tmp_path, decoding):
 def test_provider_without_seams_still_makes_disks(tmp_path, monkeypatch):
     """A model that writes EOS at once: the repair alone cuts the closed sphere open."""
     from artuv_bench.models.seamgpt.provider import SeamGPTProvider
-    from artuv_bench.seams import seams_of
+    from artuv_bench.evaluation.seam_providers import seams_of
 
     p = SeamGPTProvider(weights=tiny_checkpoint(tmp_path / "tiny.pt"))
     monkeypatch.setattr(p, "tokens", lambda mesh: np.array([1024, 1025]))
@@ -289,7 +289,7 @@ def test_provider_without_seams_still_makes_disks(tmp_path, monkeypatch):
 def test_bad_checkpoints_give_clear_errors(tmp_path, monkeypatch):
     from artuv_bench.models.seamgpt import provider as P
     from artuv_bench.models.seamgpt.weights import model_from_checkpoint
-    from artuv_bench.seams import get_provider
+    from artuv_bench.evaluation.seam_providers import get_provider
 
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint at all")

@@ -6,9 +6,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from artuv_bench.sources import detect_kind, discover
-from artuv_bench.shapes import bent_strip, cylinder_three_islands
-from artuv_bench.writers import save
+from artuv_bench.io.sources import detect_kind, discover
+from artuv_bench.geometry.shapes import bent_strip, cylinder_three_islands
+from artuv_bench.io.writers import save
 from artuv_bench.curate.ingest import sha256_file
 
 
@@ -105,8 +105,8 @@ def test_3d_future_tree(tmp_path):
 
 
 def test_symlinked_folders_are_followed_once_by_the_folder_source_and_the_custom_benchmark(tmp_path):
-    from artuv_bench.benchmarks import custom
-    from artuv_bench.sources import from_folder, walk_files
+    from artuv_bench.evaluation.benchmarks import custom
+    from artuv_bench.io.sources import from_folder, walk_files
 
     real = tmp_path / "real"
     real.mkdir()

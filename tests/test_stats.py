@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from artuv_bench.stats import bootstrap_ci, overlapping_neighbours, paired_test
+from artuv_bench.publish.stats import bootstrap_ci, overlapping_neighbours, paired_test
 
 
 def test_wilcoxon_ranks_effect_and_exact_p_by_hand():

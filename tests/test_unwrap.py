@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from artuv_bench.geometry import signed_areas_2d, triangle_areas_3d
-from artuv_bench.shapes import bent_strip, grid
-from artuv_bench.unwrap import (ChartUV, NotConverged, UnwrapError, check_uv, relative_change, schedule, sd_energy,
+from artuv_bench.geometry.shapes import bent_strip, grid
+from artuv_bench.solvers import (ChartUV, NotConverged, UnwrapError, check_uv, relative_change, schedule, sd_energy,
                                 unwrap_chart, unwrap_charts)
 
 
@@ -146,8 +146,8 @@ def test_a_chart_still_changing_at_the_budget_is_not_converged_in_a_batch():
 def test_batched_and_per_island_agree_on_real_objects(data):
     # a few real objects at Blender's default 10 iterations: the same islands succeed and fail, the
     # same way; the layouts are Blender's for each call (not equal: test_blender_couples_the_charts...)
-    from artuv_bench.islands import split_islands
-    from artuv_bench.loaders import load_object
+    from artuv_bench.geometry.islands import split_islands
+    from artuv_bench.io.loaders import load_object
 
     names = ["3_point_shuriken.glb", "abacus.glb", "360_twist.glb"]
     for name in names:
@@ -171,8 +171,8 @@ def test_batched_and_per_island_agree_on_real_objects(data):
 def test_blender_couples_the_charts_of_one_call(data):
     # why batching is not the default: a real island's layout changes, beyond any similarity, when
     # a two-triangle chart shares its call (if a later Blender stops doing this, revisit the default)
-    from artuv_bench.islands import split_islands
-    from artuv_bench.loaders import load_object
+    from artuv_bench.geometry.islands import split_islands
+    from artuv_bench.io.loaders import load_object
 
     path = data / "artist" / "base-meshes" / "abacus.glb"
     if not path.is_file():

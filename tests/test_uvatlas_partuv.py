@@ -3,10 +3,10 @@ the non-manifold input that crashes both solvers made safe first, and the cut th
 import numpy as np
 import pytest
 
-from artuv_bench.charts import manifold_cut
+from artuv_bench.geometry.charts import manifold_cut
 from artuv_bench.geometry import signed_areas_2d, weld
-from artuv_bench.mesh import Mesh
-from artuv_bench.shapes import cylinder_three_islands
+from artuv_bench.geometry.mesh import Mesh
+from artuv_bench.geometry.shapes import cylinder_three_islands
 
 # three triangles on the edge (0, 1): a "book" whose spine is an edge of three faces
 BOOK_V = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0.5], [-1, 0, 0.5], [0, 1, 0.5]], float)

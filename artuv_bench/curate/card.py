@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from ..store import write_json
+from ..io.store import write_json
 
 STAGE_UNITS = {"ingest": "objects", "split": "islands", "filter": "islands", "unwrap": "islands",
                "score": "islands", "select": "islands", "validate": "islands"}
@@ -121,7 +121,7 @@ def island_fingerprint(V: np.ndarray, F: np.ndarray, UV: np.ndarray, digits: int
     repeated geometry."""
     import hashlib
 
-    from ..align import normalise  # centre at the mean, RMS radius 1
+    from ..geometry.align import normalise  # centre at the mean, RMS radius 1
 
     def norm(P):
         return np.round(normalise(P), digits) + 0.0

@@ -15,7 +15,7 @@ textures); islands dropped before that get ``-1``.
 
 The per-island checks run for the whole shard at once (each island's sums as its own arrays would
 give them, :func:`run_sums`), the overlap tests for a primitive's islands at once
-(:mod:`artuv_bench.overlap`); the rows are those of a check per island, bit for bit.
+(:mod:`artuv_bench.geometry.overlap`); the rows are those of a check per island, bit for bit.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..geometry import FOLD_REL_EPS, REL_3D_AREA_EPS, UV_AREA_EPS, signed_areas_2d
-from ..overlap import overlapping_pairs, overlapping_pairs_within
+from ..geometry.overlap import overlapping_pairs, overlapping_pairs_within
 from .base import STATUS_FIELDS, Stage, StageResult, status
 from .split import island_arrays
 

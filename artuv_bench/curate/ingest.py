@@ -5,7 +5,7 @@ Every record gets a row, also the files no loader reads (a folder source lists e
 ``.mtl``, a texture), ``unsupported_format`` for the rest; both are dropped, with their hash.
 Run by the runner, it also leaves the primitives of the objects it passes for split, so no file
 is parsed twice (:mod:`.parsed`).  The time inside Blender's importer for the formats read through it
-(:mod:`artuv_bench.blender_import`) is in the timing sidecar (``ingest/_timings/``,
+(:mod:`artuv_bench.io.blender_import`) is in the timing sidecar (``ingest/_timings/``,
 ``call_seconds``; none for the others), not in the table, so tables stay byte-identical
 across runs.
 """
@@ -16,9 +16,9 @@ import time
 
 import pyarrow as pa
 
-from ..loaders import FORMATS, load_object
-from ..mesh import MeshError
-from ..store import sha256_file  # noqa: F401  (also imported from here)
+from ..io.loaders import FORMATS, load_object
+from ..geometry.mesh import MeshError
+from ..io.store import sha256_file  # noqa: F401  (also imported from here)
 from . import parsed
 from .base import STATUS_FIELDS, Shard, Stage, StageResult, status
 
@@ -70,7 +70,7 @@ class Ingest(Stage):
         c = cfg["ingest"]
         rows, timings = [], []
         loadable = set(FORMATS.values())
-        from ..benchmarks import excluded_objects
+        from ..evaluation.benchmarks import excluded_objects
         excluded = excluded_objects(c["exclude_benchmarks"])
         for rec in inputs["sources"].to_dict("records"):
             t0 = time.perf_counter()

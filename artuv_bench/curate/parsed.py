@@ -1,6 +1,6 @@
 """The parse ingest hands to split, so that each object file is parsed once per curation.
 
-Ingest loads every object (:func:`artuv_bench.loaders.load_object`) to verify and count it;
+Ingest loads every object (:func:`artuv_bench.io.loaders.load_object`) to verify and count it;
 split needs the same primitives to cut them into islands.  Ingest therefore writes the
 primitives of the objects it passed to ``ingest/_parsed/part-NNNNN.npz`` (one file per
 shard) and split reads them from there instead of parsing the file again.
@@ -28,7 +28,7 @@ there, or finds stale.  An entry is used only if
 
 What it does not see: files a model reads besides itself (a ``.gltf``'s ``.bin``) that
 change between ingest and split; split then cuts what ingest counted.  The file is written
-atomically (:func:`artuv_bench.store.atomic_file`) and deleted once the shard's split part
+atomically (:func:`artuv_bench.io.store.atomic_file`) and deleted once the shard's split part
 is complete, so a finished run holds none; ``--force`` removes it with the ingest folder.
 """
 from __future__ import annotations
@@ -43,8 +43,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from ..mesh import Mesh
-from ..store import atomic_file, part_name, read_json, sha256_file
+from ..geometry.mesh import Mesh
+from ..io.store import atomic_file, part_name, read_json, sha256_file
 
 FOLDER = "_parsed"  # under the ingest folder: pandas and pyarrow skip names that start with "_"
 INDEX = "index.json"

@@ -31,9 +31,8 @@ from pathlib import Path
 from .. import __version__
 from ..config import fingerprint
 from ..execution import check_engine, open_engine
-from ..sources import SourceRecord, discover
-from ..store import (StoreError, check_files, describe_os_error, part_name, read_json, read_part, rows_to_table,
-                     write_json, write_table)
+from ..io.sources import SourceRecord, discover
+from ..io.store import StoreError, check_files, describe_os_error, part_name, read_json, read_part, rows_to_table, write_json, write_table
 from . import parsed
 from .base import OK, TIMING_SCHEMA, Shard, Stage
 from .filter import Filter

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from ..align import box_angle  # noqa: F401  (also imported from here)
+from ..geometry.align import box_angle  # noqa: F401  (also imported from here)
 from ..metrics.similarity import (ALIGNMENTS, SCORE_STYLES, axis_align, placed, ssim_score,  # noqa: F401
                                   structural_similarity, unit_box, unit_tile)
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status

@@ -9,9 +9,9 @@ import numpy as np
 import pyarrow as pa
 
 from ..geometry import triangle_areas_3d, signed_areas_2d
-from ..islands import Island, split_islands, topology, topology_many
-from ..loaders import load_object
-from ..mesh import MeshError
+from ..geometry.islands import Island, split_islands, topology, topology_many
+from ..io.loaders import load_object
+from ..geometry.mesh import MeshError
 from . import parsed
 from .base import STATUS_FIELDS, Shard, Stage, StageResult, ok_rows, status
 

@@ -2,13 +2,13 @@
 
 ``[unwrap] iterations`` is the budget and ``tolerance`` the stopping rule (relative change of
 the scale-free symmetric Dirichlet energy between rounds; 0 = run exactly ``iterations``):
-see :mod:`artuv_bench.unwrap`.  Each row records the iterations used, the final energy and
+see :mod:`artuv_bench.solvers`.  Each row records the iterations used, the final energy and
 its last relative change.  An island still changing when the budget is spent is dropped
 with reason ``unwrap_not_converged``; its layout stays in the row for inspection.
 
 ``[unwrap] batch = true`` (blender backend only; default false) unwraps a shard's islands
 together, one Blender call per round for every island still going
-(:func:`artuv_bench.unwrap.unwrap_charts`).  Its layouts are *not* the per-island ones
+(:func:`artuv_bench.solvers.unwrap_charts`).  Its layouts are *not* the per-island ones
 (Blender's result for an island depends on the other islands of its call; docs/performance.md,
 "Batched unwrap"), so the key enters the fingerprint when true.  Per-island ``seconds`` and
 ``call_seconds`` in ``unwrap/_timings/`` are then shares, by faces, of the batched calls; each
@@ -20,7 +20,7 @@ import time
 
 import pyarrow as pa
 
-from ..unwrap import NotConverged, UnwrapError, unwrap_chart, unwrap_charts
+from ..solvers import NotConverged, UnwrapError, unwrap_chart, unwrap_charts
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 
 BATCH_SCHEMA = pa.schema([

@@ -2,7 +2,7 @@
 
 For every island the select stage kept, with the run's own ``[score]`` procedure:
 
-- ``ssim_lscm``: libigl's LSCM (two boundary pins, :mod:`artuv_bench.unwrap.lscm`) against the
+- ``ssim_lscm``: libigl's LSCM (two boundary pins, :mod:`artuv_bench.solvers.lscm`) against the
   artist UV.  Above the band's upper bound, the island is *reproduced*: an automatic unwrap
   already looks like the artist's, so the band did not catch an edit there.  (Minimum Stretch
   itself is below the bound on every kept island, by selection.)
@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from ..unwrap import UnwrapError
-from ..unwrap.lscm import lscm
+from ..solvers import UnwrapError
+from ..solvers.lscm import lscm
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 from .score import ssim_score
 from .split import island_arrays

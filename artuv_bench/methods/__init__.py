@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..mesh import Mesh
+from ..geometry.mesh import Mesh
 from ..errors import MethodError  # noqa: F401  (defined apart; the methods' API re-exports it)
 from ..registry import load_spec, unique
 

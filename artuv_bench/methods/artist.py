@@ -1,7 +1,7 @@
 """The mesh's own UVs, unchanged: the paper's "Artist-manual" row."""
 from __future__ import annotations
 
-from ..mesh import Mesh
+from ..geometry.mesh import Mesh
 from . import BUILTIN, MethodError
 
 

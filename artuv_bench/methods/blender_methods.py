@@ -11,11 +11,11 @@ import math
 
 import numpy as np
 
-from ..charts import cut
+from ..geometry.charts import cut
 from ..geometry import UV_COLLAPSED_EXTENT, weld
-from ..mesh import Mesh
-from ..unwrap import UnwrapError
-from ..unwrap.blender import uv_operator
+from ..geometry.mesh import Mesh
+from ..solvers import UnwrapError
+from ..solvers.blender import uv_operator
 from . import BUILTIN, MethodError
 from .chart_check import chart_failures
 
@@ -85,7 +85,7 @@ def _run(method, mesh: Mesh, seams: np.ndarray | None, op: str, **kw) -> Mesh:
 
 def _own_seams(mesh: Mesh, Fw: np.ndarray, corner: np.ndarray) -> np.ndarray:
     """The cut a seamless method made: welded edges whose two sides disagree in UV."""
-    from ..charts import uv_seams
+    from ..geometry.charts import uv_seams
 
     out = compact(mesh, Fw, np.nan_to_num(corner))
     return uv_seams(out, uv_tol=0)

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import sandbox
-from ..mesh import Mesh
+from ..evaluation import sandbox
+from ..geometry.mesh import Mesh
 from . import BUILTIN, MethodError
 
 
@@ -27,7 +27,7 @@ def write_obj(path: Path, mesh: Mesh, seams: np.ndarray | None = None) -> None:
     V, F = mesh.V, mesh.F
     if seams is not None:
         from ..geometry import weld
-        from ..charts import cut
+        from ..geometry.charts import cut
         index, welded = weld(mesh.V)
         F, vert_of, labels = cut(index[mesh.F], len(welded), np.asarray(seams).reshape(-1, 2))
         V = welded[vert_of]

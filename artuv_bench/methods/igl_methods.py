@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import signed_areas_2d, triangle_areas_3d
-from ..mesh import Mesh
+from ..geometry.mesh import Mesh
 from . import BUILTIN, MethodError
-from ..charts import Chart, assemble, layout_rows, split_charts
+from ..geometry.charts import Chart, assemble, layout_rows, split_charts
 
 
 def _unit_scale(uv: np.ndarray, ch: Chart) -> np.ndarray:
@@ -20,9 +20,9 @@ def _unit_scale(uv: np.ndarray, ch: Chart) -> np.ndarray:
 
 
 def lscm_chart(ch: Chart) -> np.ndarray:
-    """LSCM with the two boundary vertices farthest apart pinned (:func:`artuv_bench.unwrap.lscm.lscm`)."""
-    from ..unwrap import UnwrapError
-    from ..unwrap.lscm import lscm
+    """LSCM with the two boundary vertices farthest apart pinned (:func:`artuv_bench.solvers.lscm.lscm`)."""
+    from ..solvers import UnwrapError
+    from ..solvers.lscm import lscm
 
     try:
         return lscm(ch.V, ch.F)[0]
@@ -34,8 +34,8 @@ def lscm_chart(ch: Chart) -> np.ndarray:
 
 def slim_chart(ch: Chart, iterations: int) -> tuple[np.ndarray, bool]:
     """SLIM from a Tutte init on disks; other charts start from LSCM. Returns (uv, used_fallback)."""
-    from ..unwrap import UnwrapError
-    from ..unwrap.slim import slim
+    from ..solvers import UnwrapError
+    from ..solvers.slim import slim
 
     if ch.is_disk:
         try:

@@ -33,9 +33,9 @@ import types
 
 import numpy as np
 
-from ..charts import layout_rows, manifold_cut
+from ..geometry.charts import layout_rows, manifold_cut
 from ..geometry import weld
-from ..mesh import Mesh
+from ..geometry.mesh import Mesh
 from . import BUILTIN, MethodError
 
 

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..charts import manifold_cut
+from ..geometry.charts import manifold_cut
 from ..geometry import weld
-from ..mesh import Mesh
+from ..geometry.mesh import Mesh
 from . import BUILTIN, MethodError
 
 

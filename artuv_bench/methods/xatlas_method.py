@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh import Mesh
+from ..geometry.mesh import Mesh
 from . import BUILTIN, MethodError
 
 

@@ -1,10 +1,10 @@
 """Evaluation metrics for UV layouts: one module per family, one registry here.
 
-Every metric takes a :class:`~artuv_bench.mesh.Mesh` with corner UVs
+Every metric takes a :class:`~artuv_bench.geometry.mesh.Mesh` with corner UVs
 (``V (n,3)``, ``F (m,3)``, ``UV (k,2)``, ``FUV (m,3)``; corner ``c`` of face ``f``
 has UV ``UV[FUV[f, c]]``).  Islands (charts) are the connected components of
 faces joined through edges whose two faces agree in UV at both ends
-(:func:`artuv_bench.islands.face_island_labels` on the exactly welded mesh).
+(:func:`artuv_bench.geometry.islands.face_island_labels` on the exactly welded mesh).
 
 Families (modules, imported only when used):
 
@@ -206,7 +206,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     from . import distortion as D
     from . import neatness as N
     from . import overlap_metrics as O
-    from . import packing as P
+    from . import utilization as P
     from . import seams as S
 
     wanted = list(METRICS) if names is None else list(names)

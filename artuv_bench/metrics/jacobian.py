@@ -77,5 +77,5 @@ def singular_values(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def mesh_jacobians(mesh) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`face_jacobians` of a :class:`~artuv_bench.mesh.Mesh` with corner UVs."""
+    """:func:`face_jacobians` of a :class:`~artuv_bench.geometry.mesh.Mesh` with corner UVs."""
     return face_jacobians(mesh.V[mesh.F], mesh.corner_uv)

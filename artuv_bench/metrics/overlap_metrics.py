@@ -8,7 +8,7 @@ Two different things are called "overlap":
 * a true overlap measure is UV area covered more than once: :func:`overlap_pct`, the
   share of the *used* UV area (the union of the UV triangles) that lies under two or more
   triangles, exact from the pairwise triangle intersections
-  (:func:`artuv_bench.overlap.overlapping_pairs`) united with shapely; a share, so at most
+  (:func:`artuv_bench.geometry.overlap.overlapping_pairs`) united with shapely; a share, so at most
   100 (an island stacked on another is 100% of their area, however many copies);
 * the stacking ratio :func:`overlap_stacked_pct` (and :func:`overlap_pct_within`, the same
   within islands) is the *sum over pairs* of intersection areas over the total UV area: a
@@ -60,9 +60,9 @@ def flipped_pct_raw(det: np.ndarray, valid: np.ndarray, degenerate: np.ndarray) 
 def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL) -> Pairs:
     """Overlapping UV triangle pairs ``(i, j, area)`` of ``UV : (k, 2)``, ``F : (m, 3)`` (face ids into ``F``).
 
-    :func:`artuv_bench.overlap.overlapping_pairs` on the faces with finite UVs.
+    :func:`artuv_bench.geometry.overlap.overlapping_pairs` on the faces with finite UVs.
     """
-    from ..overlap import overlapping_pairs
+    from ..geometry.overlap import overlapping_pairs
 
     ok = np.flatnonzero(np.isfinite(UV[F]).all(axis=(1, 2)))
     i, j, a = overlapping_pairs(UV, F[ok], rel_tol)

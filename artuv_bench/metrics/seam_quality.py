@@ -1,6 +1,6 @@
 """Predicted seams against reference (artist) seams: precision, recall, F1 and chart counts.
 
-Seams are ``(s, 2)`` welded vertex pairs (:func:`artuv_bench.loaders.weld` of ``V``).
+Seams are ``(s, 2)`` welded vertex pairs (:func:`artuv_bench.io.loaders.weld` of ``V``).
 Distances are shortest edge-path distances on the welded mesh (a graph
 approximation of the geodesic), from every vertex of the other seam set at once
 (multi-source Dijkstra).  The distance of an edge ``(a, b)``'s midpoint to a seam
@@ -19,7 +19,7 @@ row of height ``h`` away.  With ``tol`` a fraction of the bounding-box diagonal:
 Edges are counted (not weighted by length).  Precision is NaN without predicted
 edges and recall NaN without reference edges; F1 is NaN when either is, 0 when
 both are 0.  ``charts_*`` count the connected components of faces joined across
-non-seam edges (the charts of :func:`artuv_bench.charts.cut`).  These
+non-seam edges (the charts of :func:`artuv_bench.geometry.charts.cut`).  These
 compare seam sets, not UV layouts, so they are not in :data:`artuv_bench.metrics.METRICS`.
 """
 from __future__ import annotations

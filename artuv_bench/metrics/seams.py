@@ -1,6 +1,6 @@
 """Fragments and seam length.
 
-Islands, UV boundary edges and seams are :mod:`artuv_bench.islands`' definitions, with UVs
+Islands, UV boundary edges and seams are :mod:`artuv_bench.geometry.islands`' definitions, with UVs
 compared exactly (``uv_tol=0``: a method's output shares its UVs exactly); the names are
 re-exported here for the metric families that use them.
 """
@@ -9,8 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import corner_areas_3d
-from ..islands import (corner_uv_ids, first_index, halfedge_keys, indexed_uv_ids, island_labels,  # noqa: F401
-                       seam_edges, uv_boundary)
+from ..geometry.islands import corner_uv_ids, first_index, halfedge_keys, indexed_uv_ids, island_labels, seam_edges, uv_boundary
 
 
 def fragments(labels: np.ndarray) -> int:

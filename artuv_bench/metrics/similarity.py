@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..align import align, box_angle, quarter_turn_nearest
-from ..render import frame, render_uv
+from ..geometry.align import align, box_angle, quarter_turn_nearest
+from ..geometry.render import frame, render_uv
 
 
 def _ssim_map(x: np.ndarray, y: np.ndarray, win_size: int, data_range: float, K1: float = 0.01,
@@ -142,7 +142,7 @@ def axis_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     with the artist's choice among the four box-aligned orientations granted: a layout that
     differs from the artist's only by a box-aligned turn scores as identical.
     """
-    from ..align import normalise
+    from ..geometry.align import normalise
 
     Q, P = normalise(source), normalise(target)
     return quarter_turn_nearest(Q, P, box_angle(Q))
@@ -165,10 +165,10 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
     mirroring and non-uniform scale or shear: what is left is shape), both then normalised
     by the artist UV's centre and RMS radius.  Mirroring (``allow_reflection``, by winding) applies to every alignment but
     ``none``.  ``unit_frame``: render in the fixed unit-square frame rather than a frame
-    fitted around both.  ``horn``: the Horn :func:`~artuv_bench.align.align` of the same two
+    fitted around both.  ``horn``: the Horn :func:`~artuv_bench.geometry.align.align` of the same two
     layouts with the same ``allow_reflection``, when the caller has it (not computed again).
     """
-    from ..align import normalise
+    from ..geometry.align import normalise
     from ..geometry import orientation
 
     if alignment not in ALIGNMENTS:
@@ -205,7 +205,7 @@ def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: n
     Returns ``ssim`` and, whatever the alignment, the similarity fit of the unwrap onto the
     artist UV: ``l1_aligned`` (mean per-vertex L1 after it, RMS-radius units),
     ``rotation_deg`` (its rotation), ``reflected``.  ``style = "both"`` is the mean of the
-    silhouette and the normals SSIM.  ``horn``: the :func:`~artuv_bench.align.align` of the same two
+    silhouette and the normals SSIM.  ``horn``: the :func:`~artuv_bench.geometry.align.align` of the same two
     layouts with the same ``allow_reflection``, when the caller scores them under several alignments.
     """
     if style not in SCORE_STYLES:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from ..store import atomic_file
+from ..io.store import atomic_file
 
 
 class CheckpointError(RuntimeError):
@@ -44,7 +44,7 @@ def _check(value, where: str) -> None:
 
 
 def save_checkpoint(path, state: dict) -> None:
-    """Write ``state`` to ``path`` atomically (:func:`artuv_bench.store.atomic_file`: a temp file in the
+    """Write ``state`` to ``path`` atomically (:func:`artuv_bench.io.store.atomic_file`: a temp file in the
     same folder, fsync, rename): a crash leaves the old file or the new one, never half of one."""
     import torch
 

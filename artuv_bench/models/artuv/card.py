@@ -139,7 +139,7 @@ def write_card(run: Path, dest: Path, name: str = "artuv-small", command: str = 
         command or f"artuv-bench train artuv --data CURATED --config {summary['model']['name']} --out RUN",
         "```",
     ]
-    from ...perfdoc import relative_paths
+    from ...publish.perfdoc import relative_paths
 
     path = dest / f"{name}.md"
     path.write_text(relative_paths("\n".join(lines) + "\n"))  # no machine's absolute folders in a card

@@ -62,7 +62,7 @@ def load_islands(curated: str | Path, exclude_sha256: set[str] | None = None, po
     the selection comes from a converged curation).  Islands without an ``ok`` unwrap there
     are left out.
     """
-    from ...benchmarks import all_test_objects
+    from ...evaluation.benchmarks import all_test_objects
 
     curated = Path(curated)
     test = all_test_objects() if exclude_sha256 is None else set(exclude_sha256)

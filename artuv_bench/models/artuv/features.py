@@ -22,7 +22,7 @@ Winding: the network always sees a counter-clockwise ``Q_i`` (a clockwise one is
 mirrored in ``u`` first, and the prediction mirrored back; :func:`canonical_uv`).
 
 Frame (``frame``): ``"canonical"`` (models since ``small-5``) also turns ``Q_i`` into its
-canonical orientation (:func:`artuv_bench.align.canonical_angle`: minimum-area rectangle
+canonical orientation (:func:`artuv_bench.geometry.align.canonical_angle`: minimum-area rectangle
 axis-aligned, long side along ``u``, fixed rules for the remaining quarter turns), the same
 rule in training and at inference, and the target stays in the artist's orientation up to a
 quarter turn (:func:`aligned_target`), so the artist's choice of angle is learnable.
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...align import canonical_angle, horn_rotation, quarter_turn_nearest, rotation
+from ...geometry.align import canonical_angle, horn_rotation, quarter_turn_nearest, rotation
 from ...geometry import signed_areas_2d, triangle_areas_3d
 
 

@@ -65,7 +65,7 @@ def folds(uv: np.ndarray, F: np.ndarray, reference: np.ndarray) -> bool:
     Globally: the chart overlaps itself in more triangle pairs than ``reference`` does, or over a
     larger share of its area (a chart can fold over itself with every face keeping its winding).
     """
-    from ...overlap import overlapping_pairs
+    from ...geometry.overlap import overlapping_pairs
 
     a, r = signed_areas_2d(uv, F), signed_areas_2d(reference, F)
     scale = np.abs(a).mean() if len(a) else 0.0
@@ -126,7 +126,7 @@ class ArtUV:
     def unwrap(self, mesh, seams=None):
         from ...geometry import weld
         from ...methods.blender_methods import MinStretch, compact
-        from ...charts import split_charts
+        from ...geometry.charts import split_charts
 
         if seams is None:
             raise MethodError("needs_seams", "artuv refines given charts; pass seams (or a seam provider on fam)")

@@ -2,11 +2,11 @@
 
 Data
     The artist seams of the curated objects: every ``ingest/`` row with status ``ok`` is loaded
-    (:func:`artuv_bench.benchmarks.load_mesh`), welded (:func:`artuv_bench.loaders.weld`) and its
+    (:func:`artuv_bench.evaluation.benchmarks.load_mesh`), welded (:func:`artuv_bench.io.loaders.weld`) and its
     seams are the boundaries of its UV islands on the welded mesh
-    (:func:`artuv_bench.charts.uv_seams`).  Objects without UVs on every primitive, or
+    (:func:`artuv_bench.geometry.charts.uv_seams`).  Objects without UVs on every primitive, or
     whose file cannot be found or read, are skipped and counted in ``run.json``.  Every object of
-    the test split of every benchmark (:func:`artuv_bench.benchmarks.all_test_objects`, by
+    the test split of every benchmark (:func:`artuv_bench.evaluation.benchmarks.all_test_objects`, by
     sha256) is excluded, and :func:`load_objects` asserts that none is left
     (:class:`TestObjectLeak`).  Train and validation are split by object (a salted hash of the
     sha256).  The welded meshes and seams are loaded once per run and kept in memory.
@@ -83,9 +83,9 @@ def load_objects(curated: str | Path, exclude_sha256: set[str] | None = None) ->
     """
     import pyarrow.dataset as ds
 
-    from ... import benchmarks
+    from ...evaluation import benchmarks
     from ...geometry import weld
-    from ...charts import uv_seams
+    from ...geometry.charts import uv_seams
     from .tokens import normalize, tokenize
 
     curated = Path(curated)

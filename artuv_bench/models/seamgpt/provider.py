@@ -1,9 +1,9 @@
 """The ``seamgpt`` seam provider: a trained SeamGPT writes seam tokens, decoded onto the mesh.
 
 ``SeamGPTProvider(weights=None, temperature=0.7, top_k=50, max_len=None, seed=0, threads=0)``
-follows :class:`artuv_bench.seams.SeamProvider`:
+follows :class:`artuv_bench.evaluation.seam_providers.SeamProvider`:
 
-1. the mesh is welded (:func:`artuv_bench.loaders.weld`) and normalised into the unit cube
+1. the mesh is welded (:func:`artuv_bench.io.loaders.weld`) and normalised into the unit cube
    (:func:`tokens.normalize`), the frame the model was trained in;
 2. the condition is sampled on it (:func:`model.sample_condition` with the checkpoint's point
    counts, ``numpy.random.default_rng(seed)``: the same points on every call);
@@ -15,8 +15,8 @@ follows :class:`artuv_bench.seams.SeamProvider`:
    decoding), so the default samples;
 4. :func:`tokens.detokenize` snaps the segments onto mesh edges (``repair=False``): ``seams``
    returns what the model wrote.  The provider is registered ``repaired=True``, so
-   :func:`artuv_bench.seams.provide` / :func:`~artuv_bench.seams.seams_of` (what the worker calls)
-   repair the cut (:func:`artuv_bench.cutgraph.repair_cuts`) once, so every chart is a disk --
+   :func:`artuv_bench.evaluation.seam_providers.provide` / :func:`~artuv_bench.evaluation.seam_providers.seams_of` (what the worker calls)
+   repair the cut (:func:`artuv_bench.geometry.cutgraph.repair_cuts`) once, so every chart is a disk --
    also when the model writes no seam at all (closed charts are then cut open by the repair).
 
 Seams are ``(s, 2) int64`` welded vertex ids.  The protocol returns seams only, so the generation
@@ -37,9 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ...mesh import Mesh
-from ...seams import PROVIDERS, ProviderInfo
-from ...store import sha256_file
+from ...geometry.mesh import Mesh
+from ...evaluation.seam_providers import PROVIDERS, ProviderInfo
+from ...io.store import sha256_file
 from .weights import model_from_checkpoint
 
 __all__ = ["SeamGPTProvider", "default_weights", "model_from_checkpoint"]
@@ -51,7 +51,7 @@ def default_weights() -> Path:
 
 
 class SeamGPTProvider:
-    """Seams from a SeamGPT checkpoint, as decoded; :func:`artuv_bench.seams.seams_of` repairs them (module docstring)."""
+    """Seams from a SeamGPT checkpoint, as decoded; :func:`artuv_bench.evaluation.seam_providers.seams_of` repairs them (module docstring)."""
 
     def __init__(self, weights: str | Path | None = None, temperature: float = 0.7, top_k: int | None = 50,
                  max_len: int | None = None, seed: int = 0, threads: int = 0, device: str = "cpu") -> None:

@@ -20,8 +20,8 @@ Vocabulary: tokens ``0 .. N_BINS-1`` are coordinate bins, then ``SOS``, ``EOS``,
 model's output included): it never fails on a malformed sequence (see
 :func:`parse`), snaps points to mesh vertices, joins them along mesh edges and,
 by default, repairs the cut so every chart is a disk
-(:func:`artuv_bench.cutgraph.repair_cuts`).  Seam ids are welded vertex ids, i.e.
-indices into ``artuv_bench.loaders.weld(V)[1]``, for ``V`` raw or welded alike.
+(:func:`artuv_bench.geometry.cutgraph.repair_cuts`).  Seam ids are welded vertex ids, i.e.
+indices into ``artuv_bench.io.loaders.weld(V)[1]``, for ``V`` raw or welded alike.
 """
 from __future__ import annotations
 
@@ -142,7 +142,7 @@ def detokenize(tokens, V: np.ndarray, F: np.ndarray, *, repair: bool = True) -> 
        non-adjacent ones the shortest edge path between them (Dijkstra on the edge graph weighted
        by length); coincident or disconnected ends give nothing.
     3. With ``repair`` the cut graph is repaired so every chart is a disk
-       (:func:`artuv_bench.cutgraph.repair_cuts`); without it the result is what the tokens say.
+       (:func:`artuv_bench.geometry.cutgraph.repair_cuts`); without it the result is what the tokens say.
     """
     from ...geometry import weld
 
@@ -156,7 +156,7 @@ def detokenize(tokens, V: np.ndarray, F: np.ndarray, *, repair: bool = True) -> 
     if len(seg) and len(Fw):
         out = _edges_of_segments(seg, W, Fw)
     if repair:
-        from ...cutgraph import repair_cuts
+        from ...geometry.cutgraph import repair_cuts
         return repair_cuts(V, F, np.column_stack([out // n, out % n]) if len(out) else np.zeros((0, 2), np.int64))
     return np.column_stack([out // n, out % n]).astype(np.int64).reshape(-1, 2)
 

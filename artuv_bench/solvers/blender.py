@@ -1,0 +1,188 @@
+"""Blender's Minimum Stretch (SLIM) through ``bpy``: one chart per call, or many charts in one call.
+
+``bpy`` is imported on first use, once per process, and the scene is reset to
+factory settings with no objects.  Each chart becomes a fresh mesh (built with
+``foreach_set``) on one reused object, is unwrapped in edit mode, read back per
+loop and deleted.  Blender reports a failed unwrap only as a console warning
+and still returns ``{'FINISHED'}``: :func:`..check_uv` catches what it leaves.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import UnwrapError
+
+_READY = False
+
+
+def _clean_inherited_path() -> None:
+    """Drop Blender's script folders from ``sys.path`` before the first ``import bpy``.
+
+    A parent process that imported ``bpy`` has them on its path, and loky hands
+    that path to its workers; there ``scripts/modules/bpy`` would shadow the real
+    module and fail with "No module named '_bpy'".
+    """
+    import sys
+
+    if "bpy" not in sys.modules:
+        def blenders(p: str) -> bool:
+            p = p.replace("\\", "/")
+            return "/scripts/" in p and ("/bpy/" in p or "blender" in p.lower())
+
+        sys.path[:] = [p for p in sys.path if not blenders(p)]
+
+
+def _bpy():
+    global _READY
+    _clean_inherited_path()
+    import bpy  # noqa: heavy, imported only here
+
+    if not _READY:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        _READY = True
+    return bpy
+
+
+def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart"):
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(len(V))
+    me.vertices.foreach_set("co", np.ascontiguousarray(V, dtype=np.float32).ravel())
+    me.loops.add(F.size)
+    me.loops.foreach_set("vertex_index", np.ascontiguousarray(F, dtype=np.int32).ravel())
+    me.polygons.add(len(F))
+    me.polygons.foreach_set("loop_start", np.arange(0, F.size, 3, dtype=np.int32))
+    me.polygons.foreach_set("loop_total", np.full(len(F), 3, dtype=np.int32))
+    me.update(calc_edges=True)
+    return me
+
+
+def _holder(bpy):
+    """One scene object, reused for every chart: only its mesh data changes."""
+    ob = bpy.data.objects.get("artuv_chart")
+    if ob is None:
+        ob = bpy.data.objects.new("artuv_chart", bpy.data.meshes.new("artuv_empty"))
+        bpy.context.scene.collection.objects.link(ob)
+    bpy.context.view_layer.objects.active = ob
+    ob.select_set(True)
+    return ob
+
+
+def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | None = None,
+                loop_uv: np.ndarray | None = None) -> np.ndarray:
+    """Run UV operators on a fresh mesh ``V (n,3)``, ``F (m,3)`` in edit mode, everything selected.
+
+    ``operate(bpy)`` calls the operators; ``seams`` (``(s, 2)`` vertex pairs) are
+    marked as seams, ``loop_uv (3m, 2)`` preloads the UV layer.  Returns the
+    layer's UVs per loop, ``(3m, 2) float64`` (loop ``3f + c`` is corner ``c`` of face ``f``).
+    Raises :class:`UnwrapError` ``blender_mesh_invalid`` if Blender changed the counts.
+    """
+    bpy = _bpy()
+    me = build_mesh(bpy, V, F)
+    ob = _holder(bpy)
+    old = ob.data
+    try:
+        if len(me.vertices) != len(V) or len(me.polygons) != len(F):
+            raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
+        if seams is not None and len(seams):
+            from ..geometry.charts import edge_keys
+            ev = np.zeros(2 * len(me.edges), dtype=np.int32)
+            me.edges.foreach_get("vertices", ev)
+            me.edges.foreach_set("use_seam", np.isin(edge_keys(ev, len(V)), edge_keys(seams, len(V))))
+        me.uv_layers.new(name="UVMap")
+        if loop_uv is not None:
+            me.uv_layers.active.data.foreach_set("uv", np.ascontiguousarray(loop_uv, dtype=np.float32).ravel())
+        ob.data = me
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        operate(bpy)
+        bpy.ops.object.mode_set(mode="OBJECT")
+        out = np.zeros(2 * len(me.loops), dtype=np.float32)
+        me.uv_layers.active.data.foreach_get("uv", out)
+    finally:
+        if ob.mode != "OBJECT":
+            bpy.ops.object.mode_set(mode="OBJECT")
+        ob.data = old
+        bpy.data.meshes.remove(me)
+    return out.reshape(-1, 2).astype(np.float64)
+
+
+def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
+    """Unwrap one chart; returns ``(uv (n, 2), seconds inside bpy.ops.uv.unwrap)``.
+
+    The chart is a mesh of its own, so its boundary (the island boundary) is the
+    only cut Blender sees; no interior edge is a seam.
+    """
+    timing = {}
+
+    def operate(bpy):
+        t0 = time.perf_counter()
+        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
+                          fill_holes=False, correct_aspect=False)
+        timing["s"] = time.perf_counter() - t0
+
+    loop_uv = uv_operator(V, F, operate)
+    uv = np.zeros((len(V), 2))
+    uv[F.ravel()] = loop_uv
+    if np.abs(uv[F.ravel()] - loop_uv).max(initial=0.0) > 1e-6:
+        raise UnwrapError("blender_split_vertex", "a chart vertex received two UVs (the chart is not a disk)")
+    return uv, timing["s"]
+
+
+
+def normalise_like_single(uv: np.ndarray) -> np.ndarray:
+    """``uv (k, 2)`` of one island of a many-chart call, placed as a call of its own places it.
+
+    Blender's unwrap ends with ``pack_islands`` (rotation "any", margin 0; ``GEO_uv_pack``):
+    each island is turned to its minimum-area bounding box and stood up (taller than wide),
+    the packer may turn it +90 degrees more, and all share one scale.  Alone, an island stays
+    standing, its box from the origin with the larger side 1.  So: stand a wide island up, move
+    its box to the origin, scale its larger side to 1.  This does not recover a half turn: the
+    solver's own orientation differs between the two calls (see :func:`minimum_stretch_many`).
+    """
+    ext = np.ptp(uv, axis=0)
+    turned = uv if ext[1] >= ext[0] else np.c_[uv[:, 1], -uv[:, 0]]
+    return (turned - turned.min(axis=0)) / max(float(ext.max()), 1e-300)
+
+
+def minimum_stretch_many(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10
+                         ) -> tuple[list, float]:
+    """Unwrap many charts ``[(V (n_i, 3), F (m_i, 3))]`` in one Blender call: ``([uv | None], seconds)``.
+
+    The charts become one mesh of disjoint components, unwrapped by one ``bpy.ops.uv.unwrap``;
+    each is mapped by :func:`normalise_like_single`.  None for a chart the call left non-finite
+    or with a vertex of two UVs: the caller unwraps it alone, so it gets exactly the reason a
+    call of its own gives.
+
+    Not equal to one call per chart.  Blender 5.0.1's result for a chart depends on the other
+    charts of the call (measured: a chart alone and the same chart with one more two-triangle
+    chart in the call differ by up to 2% of the chart's size after the best similarity; with a
+    single-triangle chart beside it they agree to float32 rounding).  SLIM itself runs chart by
+    chart (``intern/slim``: ``MatrixTransfer::parametrize``), so the coupling is in how the
+    parametrizer builds and orders the charts; it is not undone here.
+    """
+    sizes = np.array([len(V) for V, _ in charts], dtype=np.int64)
+    offsets = np.r_[0, np.cumsum(sizes)]
+    V = np.vstack([v for v, _ in charts])
+    F = np.vstack([f + o for (_, f), o in zip(charts, offsets)])
+    timing = {}
+
+    def operate(bpy):
+        t0 = time.perf_counter()
+        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
+                          fill_holes=False, correct_aspect=False)
+        timing["s"] = time.perf_counter() - t0
+
+    loop_uv = uv_operator(V, F, operate)
+    out, lo = [], 0
+    for v, f in charts:
+        lu = loop_uv[lo:lo + f.size]
+        lo += f.size
+        uv = np.zeros((len(v), 2))
+        uv[f.ravel()] = lu
+        split = np.abs(uv[f.ravel()] - lu).max(initial=0.0)
+        size = np.ptp(lu, axis=0).max(initial=0.0) if len(lu) else 0.0
+        ok = np.isfinite(lu).all() and split <= 0.5e-6 * size  # the single call's 1e-6, at its scale 1
+        out.append(normalise_like_single(uv) if ok else None)
+    return out, timing["s"]
