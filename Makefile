@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(BIN)/artuv-bench curate --out runs/demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=15
 
 # Checks over the whole shared corpus (minutes each): not part of make test.
 test-corpus: $(STAMP)

@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from .errors import MissingExtra
+
 
 def _summary_table(summary: dict) -> str:
     head = f"{'stage':<8} {'rows':>7} {'ok':>7} {'dropped':>8} {'error':>6} {'cpu s':>8}  top reasons"
@@ -365,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     _terminate_as_interrupt()
     try:
         return args.func(args)
-    except (OSError, ValueError, RuntimeError) as exc:
+    except (OSError, ValueError, RuntimeError, MissingExtra) as exc:
         print(f"artuv-bench: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:

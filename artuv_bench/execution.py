@@ -152,7 +152,7 @@ class DaskEngine(Engine):
             from distributed import Client, LocalCluster
         except ImportError:
             raise EngineError("--backend dask needs the distributed package: pip install 'dask[distributed]' "
-                              "(or pip install 'artuv-bench[distributed]')") from None
+                              "(or pip install 'artuv-bench[scale]')") from None
         self.cluster = None
         try:
             if scheduler:
@@ -235,7 +235,7 @@ class RayEngine(Engine):
             import ray
         except ImportError:
             raise EngineError("--backend ray needs the ray package: pip install ray "
-                              "(or pip install 'artuv-bench[distributed]')") from None
+                              "(or pip install 'artuv-bench[scale]')") from None
         self.ray = ray
         self.owned = False
         self.temp_dir: str | None = None

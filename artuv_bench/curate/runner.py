@@ -277,6 +277,12 @@ def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, for
     from tqdm import tqdm
 
     check_engine(backend, jobs, scheduler, address)
+    if cfg["unwrap"]["backend"] == "blender":
+        import importlib.util
+        if importlib.util.find_spec("bpy") is None:
+            from ..errors import MissingExtra
+            raise MissingExtra("bpy", 'the unwrap stage\'s Minimum Stretch ([unwrap] backend = "blender"; '
+                                      'backend = "slim" uses libigl instead)')
     import_path = os.getcwd() if specs(cfg) else None
     stages = pipeline(cfg, STAGES, import_path)   # plugin stages checked before anything is written
     names = [s.name for s in stages]

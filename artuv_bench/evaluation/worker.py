@@ -168,12 +168,13 @@ def read_info(task: dict) -> dict:
 def _failure(exc: BaseException, task: dict) -> dict:
     from . import sandbox
     from ..geometry.mesh import MeshError
+    from ..errors import MissingExtra
     from ..methods import MethodError
 
     refused = sandbox.refused(exc)  # also when the method wrapped the refusal in an exception of its own
     if refused:
         return {"ok": False, "reason": refused[0], "detail": refused[1], "traceback": traceback.format_exc()[-2000:]}
-    if isinstance(exc, MethodError):
+    if isinstance(exc, (MethodError, MissingExtra)):
         return {"ok": False, "reason": exc.reason, "detail": exc.detail}
     if isinstance(exc, MeshError):  # a mesh the loaders refuse: its own reason, as curation records it
         return {"ok": False, "reason": exc.reason, "detail": exc.detail}

@@ -209,6 +209,10 @@ def load_blender(path: str | Path, fmt: str = "", *, max_faces: int = 2_000_000,
     fmt = fmt or BLENDER_FORMATS.get(path.suffix.lower(), "")
     if not is_blender_format(fmt):
         raise MeshError("unsupported_format", f"{fmt or path.suffix!r} is not read through Blender")
+    import importlib.util
+    if importlib.util.find_spec("bpy") is None:  # the child would only fail to import it
+        from ..errors import MissingExtra
+        raise MeshError("missing_extra", MissingExtra("bpy", f"reading .{fmt} files (Blender's importer)").detail)
     size = checked_size(path, max_file_bytes)
     memory_mb = IMPORT_MEMORY_MB if memory_mb is None else memory_mb
     try:

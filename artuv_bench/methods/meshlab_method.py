@@ -14,10 +14,13 @@ class VoronoiAtlas:
         self.regions, self.overlap = regions, overlap
 
     def unwrap(self, mesh: Mesh, seams=None) -> Mesh:
+        import importlib.util
         import sys
-        if "bpy" not in sys.modules:  # bpy must come before pymeshlab (both ship Embree)
+
+        from ..errors import require
+        if "bpy" not in sys.modules and importlib.util.find_spec("bpy"):  # bpy before pymeshlab (both ship Embree)
             import bpy  # noqa: F401
-        import pymeshlab
+        pymeshlab = require("pymeshlab", "meshlab-voronoi (MeshLab's Voronoi atlas)")
 
         ms = pymeshlab.MeshSet()
         ms.add_mesh(pymeshlab.Mesh(np.ascontiguousarray(mesh.V), np.ascontiguousarray(mesh.F, dtype=np.int32)))

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from ..errors import UnwrapError
+from ..errors import UnwrapError, require
 
 _READY = False
 
@@ -37,7 +37,7 @@ def _clean_inherited_path() -> None:
 def _bpy():
     global _READY
     _clean_inherited_path()
-    import bpy  # noqa: heavy, imported only here
+    bpy = require("bpy", "Blender's UV operators (Minimum Stretch, the Blender methods, the concave packer)")
 
     if not _READY:
         bpy.ops.wm.read_factory_settings(use_empty=True)

@@ -15,7 +15,9 @@ paper's weights (1, 1, 1e-4, 0.01).
 """
 from __future__ import annotations
 
-import torch
+from ...errors import require
+
+torch = require("torch", "the ArtUV losses (artuv-bench train artuv)")
 
 
 def signed_areas(uv: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:

@@ -24,8 +24,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-import torch
-import torch.nn as nn
+from ...errors import require
+
+torch = require("torch", "the ArtUV network (method artuv, artuv-bench train artuv)")
+import torch.nn as nn  # noqa: E402
 import torch.nn.functional as F
 
 INPUTS = ("uv0", "pos", "normal", "curv", "deg")

@@ -47,8 +47,11 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-import torch
-import torch.nn as nn
+
+from ...errors import require
+
+torch = require("torch", "SeamGPT (seam provider seamgpt, the artuv method's seams, artuv-bench train seamgpt)")
+import torch.nn as nn  # noqa: E402
 import torch.nn.functional as nnf
 
 #: tokens per seam segment (two endpoints, x y z each)
