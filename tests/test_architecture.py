@@ -96,3 +96,54 @@ def test_the_numeric_core_does_not_import_the_orchestration():
     bad = {m: sorted(t for t in ts if t.startswith(ORCHESTRATION))
            for m, ts in graph.items() if m.startswith(CORE)}
     assert {m: t for m, t in bad.items() if t} == {}
+
+
+#: the package's folders (and root modules), lowest first: a module may import only from its own
+#: layer or a lower one (README, "Layout")
+LAYERS = (
+    ("errors", "registry"),
+    ("geometry",),
+    ("config",),
+    ("metrics",),
+    ("solvers",),
+    ("sandbox", "execution"),
+    ("io",),
+    ("methods",),
+    ("evaluation",),
+    ("curate",),
+    ("publish",),
+    ("models",),
+    ("cli",),
+)
+
+
+def _layer(module: str) -> int:
+    part = module.split(".")[1] if module.count(".") else ""
+    for i, names in enumerate(LAYERS):
+        if part in names:
+            return i
+    raise AssertionError(f"{module} is in no layer of LAYERS: add its folder there (and to the README)")
+
+
+def upward(graph: dict[str, set[str]]) -> list[str]:
+    return sorted(f"{a} -> {b}" for a, targets in graph.items() if a != "artuv_bench" for b in targets
+                  if b != "artuv_bench" and _layer(b) > _layer(a))
+
+
+def test_folders_import_only_downward():
+    up = upward(import_graph())
+    assert not up, "imports that go up the layers:\n" + "\n".join(up)
+
+
+def test_the_layer_check_sees_an_upward_import():
+    """The check itself, on a made-up graph: the geometry importing the evaluation is reported, the
+    evaluation importing the geometry is not, and a folder outside LAYERS is an error."""
+    graph = {"artuv_bench.geometry.islands": {"artuv_bench.evaluation.evaluate", "artuv_bench.errors"},
+             "artuv_bench.evaluation.evaluate": {"artuv_bench.geometry.islands"}}
+    assert upward(graph) == ["artuv_bench.geometry.islands -> artuv_bench.evaluation.evaluate"]
+    try:
+        _layer("artuv_bench.newfolder.x")
+    except AssertionError as exc:
+        assert "LAYERS" in str(exc)
+    else:
+        raise AssertionError("an unknown folder was given a layer")

@@ -18,7 +18,7 @@ from artuv_bench import blender_import as bi
 from artuv_bench.curate.ingest import Ingest
 from artuv_bench.io.loaders import FORMATS, load_object
 from artuv_bench.geometry.mesh import MeshError
-from artuv_bench.evaluation.sandbox import landlock_abi
+from artuv_bench.sandbox import landlock_abi
 from artuv_bench.geometry.shapes import bent_strip
 from artuv_bench.io.sources import discover
 from artuv_bench.io.writers import save

@@ -313,7 +313,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
 
     from .catalog import read_info, unreadable_info
     from ..errors import MethodError
-    from .sandbox import describe as containment
+    from ..sandbox import describe as containment
 
     from ..execution import check_engine
 

@@ -6,7 +6,7 @@ charts, the unwrap time and the peak memory, or a JSON error with a reason.  A
 crash or a kill leaves neither, and the parent reports it.
 
 Trusted work comes first (loading the mesh, computing or reading the seams and
-writing the shared seam cache); then :func:`artuv_bench.evaluation.sandbox.contain` restricts
+writing the shared seam cache); then :func:`artuv_bench.sandbox.contain` restricts
 the process to writing in the folder of ``task["out"]`` (the parent's temp folder),
 and only then is the method's module imported.  A write outside is refused and
 becomes the failure reason ``sandbox_write_refused``.
@@ -78,7 +78,7 @@ def _provider(task: dict, needs_seams: bool) -> str:
 
 
 def _contain(task: dict) -> dict:
-    from . import sandbox
+    from .. import sandbox
     return sandbox.contain(Path(task["out"]).parent)
 
 
@@ -166,7 +166,7 @@ def read_info(task: dict) -> dict:
 
 
 def _failure(exc: BaseException, task: dict) -> dict:
-    from . import sandbox
+    from .. import sandbox
     from ..geometry.mesh import MeshError
     from ..errors import MissingExtra
     from ..methods import MethodError

@@ -400,9 +400,9 @@ def _confine(folder: Path, tmp: Path) -> str:
     """Landlock: read only the file's folder and the installation, write only ``tmp``, no TCP.
 
     Returns the mechanism (``landlock`` or ``none: why``).  The syscalls and structures are
-    :mod:`artuv_bench.evaluation.sandbox`'s; the rules differ (the sandbox handles writes only).
+    :mod:`artuv_bench.sandbox`'s; the rules differ (the sandbox handles writes only).
     """
-    from ..evaluation import sandbox as sb
+    from .. import sandbox as sb
 
     try:
         return _landlock_reads(sb, folder, tmp)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..evaluation import sandbox
+from .. import sandbox
 from ..geometry.mesh import Mesh
 from . import BUILTIN, MethodError
 
