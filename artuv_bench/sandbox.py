@@ -1,6 +1,6 @@
 """Containment of method code: the worker may write only inside its own temp folder.
 
-:func:`contain` is called by :mod:`artuv_bench.worker` after its trusted work (loading the mesh,
+:func:`contain` is called by :mod:`artuv_bench.evaluation.worker` after its trusted work (loading the mesh,
 computing and caching the seams) and before any method module is imported.  On Linux with the
 Landlock LSM it is real, kernel-enforced and irrevocable for the process and every child it starts
 (external ``--cmd`` tools included):

@@ -31,9 +31,8 @@ from pathlib import Path
 from .. import __version__
 from ..config import fingerprint
 from ..execution import check_engine, open_engine
-from ..sources import SourceRecord, discover
-from ..store import (StoreError, check_files, describe_os_error, part_name, read_json, read_part, rows_to_table,
-                     write_json, write_table)
+from ..io.sources import SourceRecord, discover
+from ..io.store import StoreError, check_files, describe_os_error, part_name, read_json, read_part, rows_to_table, write_json, write_table
 from . import parsed
 from .base import OK, TIMING_SCHEMA, Shard, Stage
 from .filter import Filter
@@ -278,6 +277,12 @@ def curate(source: str | Path, out: str | Path, cfg: dict, *, jobs: int = 1, for
     from tqdm import tqdm
 
     check_engine(backend, jobs, scheduler, address)
+    if cfg["unwrap"]["backend"] == "blender":
+        import importlib.util
+        if importlib.util.find_spec("bpy") is None:
+            from ..errors import MissingExtra
+            raise MissingExtra("bpy", 'the unwrap stage\'s Minimum Stretch ([unwrap] backend = "blender"; '
+                                      'backend = "slim" uses libigl instead)')
     import_path = os.getcwd() if specs(cfg) else None
     stages = pipeline(cfg, STAGES, import_path)   # plugin stages checked before anything is written
     names = [s.name for s in stages]

@@ -1,0 +1,212 @@
+"""Chart parameterizers used by curation: Blender's Minimum Stretch and libigl's SLIM.
+
+``unwrap_chart(V, F, backend, iterations, tolerance=...) -> ChartUV``; failures raise
+:class:`UnwrapError` with a stable reason, including the ones Blender reports
+only as a console warning.
+
+Convergence.  Both backends minimise the symmetric Dirichlet energy (SLIM).  With
+``tolerance == 0`` the solver runs exactly ``iterations`` iterations (Blender's
+default is 10, which is often far from converged).  With ``tolerance > 0`` it runs
+in rounds of ``first_round, 2 first_round, 4 first_round, ...`` total iterations, never
+more than ``iterations`` (the budget), and stops after the first round whose energy
+changed by at most ``tolerance`` relative to the round before.  The energy is
+:func:`sd_energy`, the scale-free symmetric Dirichlet energy (4 = isometric), so
+Blender's arbitrary output scale does not enter it.  Blender's operator cannot be
+warm-started, so each Blender round is a fresh solve with more iterations (a round
+of ``k`` costs ``k`` iterations: total work at most twice the last round); libigl's
+SLIM continues from the previous round.  A chart still changing when the budget
+is spent raises :class:`NotConverged`, which carries the layout reached.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UnwrapError
+from ..geometry import UV_COLLAPSED_EXTENT, signed_areas_2d, triangle_areas_3d
+
+
+
+@dataclass
+class ChartUV:
+    uv: np.ndarray          # (n, 2) float64, one UV per chart vertex
+    call_seconds: float     # time inside the backend's own solve calls (all rounds)
+    iterations: int = 0     # solver iterations of the returned layout
+    energy: float = float("nan")      # sd_energy of the returned layout
+    rel_change: float = float("nan")  # relative energy change of the last round (NaN: one round)
+    converged: bool = False           # the stopping rule was met (False for a fixed budget)
+    rounds: list = field(default_factory=list)  # (iterations, energy) per round
+
+
+class NotConverged(UnwrapError):
+    """The budget was spent while the energy still changed by more than the tolerance."""
+
+    def __init__(self, result: ChartUV, tolerance: float) -> None:
+        super().__init__("unwrap_not_converged",
+                         f"energy still changed by {result.rel_change:.2e} (> {tolerance:g}) after "
+                         f"{result.iterations} iterations")
+        self.result = result
+
+
+BACKENDS = ("blender", "slim")
+
+
+def sd_energy(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> float:
+    """Area-weighted symmetric Dirichlet energy at the best global UV scale (>= 4; 4 = isometric).
+
+    With ``A = sum_f a_f (s1^2 + s2^2)`` and ``B = sum_f a_f (s1^-2 + s2^-2)`` (``a_f`` the 3D
+    area, ``s`` the singular values of the face Jacobian), scaling the UV by ``t`` gives
+    ``(t^2 A + B / t^2) / sum a_f``, smallest at ``t^4 = B / A``: ``2 sqrt(A B) / sum a_f``.
+    A UV-degenerate face (``s2 = 0``) makes it infinite; 3D-degenerate faces do not count.
+    """
+    from ..metrics.jacobian import face_jacobians, singular_values
+
+    J, valid = face_jacobians(V[F], uv[F])
+    s1, s2, _ = singular_values(J)
+    a = triangle_areas_3d(V, F)[valid]
+    s1, s2 = s1[valid], s2[valid]
+    if not len(a) or a.sum() <= 0:
+        return float("nan")
+    if (s2 <= 0).any():
+        return float("inf")
+    A = float((a * (s1 ** 2 + s2 ** 2)).sum())
+    B = float((a * (s1 ** -2.0 + s2 ** -2.0)).sum())
+    return 2.0 * np.sqrt(A * B) / float(a.sum())
+
+
+def check_uv(uv: np.ndarray, F: np.ndarray, backend: str) -> np.ndarray:
+    """Refuse results that are not a layout: NaN/Inf, collapsed, or every face flat."""
+    if not np.isfinite(uv).all():
+        raise UnwrapError(f"{backend}_nan", "the solver returned NaN or Inf UVs")
+    extent = np.ptp(uv, axis=0) if len(uv) else np.zeros(2)
+    if extent.min() <= UV_COLLAPSED_EXTENT:
+        raise UnwrapError(f"{backend}_failed", f"UVs collapsed (extent {extent.tolist()}): the unwrap did not run")
+    if not np.any(np.abs(signed_areas_2d(uv, F)) > 0):
+        raise UnwrapError(f"{backend}_failed", "every UV triangle has zero area")
+    return uv
+
+
+def schedule(iterations: int, tolerance: float, first_round: int = 10) -> list[int]:
+    """Total iterations after each round: ``[iterations]`` for a fixed budget, else doubling."""
+    iterations = int(iterations)
+    if iterations < 1:
+        raise ValueError(f"unwrap iterations must be at least 1, not {iterations}")
+    if tolerance <= 0:
+        return [iterations]
+    out, k = [], max(1, min(int(first_round), iterations))
+    while k < iterations:
+        out.append(k)
+        k *= 2
+    return out + [iterations]
+
+
+def relative_change(before: float, after: float) -> float:
+    if not (np.isfinite(before) and np.isfinite(after)):
+        return 0.0 if before == after else float("inf")
+    return abs(before - after) / max(abs(after), 1e-300)
+
+
+def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterations: int = 10,
+                 tolerance: float = 0.0, first_round: int = 10) -> ChartUV:
+    """Parameterize one disk-topology chart ``V (n,3)``, ``F (m,3)`` (module docstring: convergence)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown unwrap backend {backend!r}; choose from {BACKENDS}")
+    plan = schedule(iterations, tolerance, first_round)
+    if backend == "blender":  # lazily, round by round: a converged chart stops the solves
+        from .blender import minimum_stretch
+        rounds = ((k, minimum_stretch(V, F, k)) for k in plan)
+    else:
+        from .slim import slim_rounds
+        rounds = zip(plan, slim_rounds(V, F, plan))
+    secs, history, res = 0.0, [], None
+    for k, (uv, s) in rounds:
+        secs += s
+        uv = check_uv(uv, F, backend)
+        energy = sd_energy(V, F, uv)
+        change = relative_change(history[-1][1], energy) if history else float("nan")
+        history.append((k, energy))
+        res = ChartUV(uv, secs, k, energy, change, bool(tolerance > 0 and change <= tolerance), list(history))
+        if res.converged:
+            break
+    if tolerance > 0 and not res.converged:
+        raise NotConverged(res, tolerance)
+    return res
+
+
+#: most charts per Blender call: above 1024 islands Blender's packer also tries arbitrary turns
+#: (``rotate_inside_square``), which :func:`.blender.normalise_like_single` does not undo
+MAX_BATCH = 1024
+
+
+@dataclass
+class BatchCall:
+    """One many-chart solver call: the round's iterations, its charts and faces, its seconds."""
+    iterations: int
+    charts: int
+    faces: int
+    call_seconds: float   # inside bpy.ops.uv.unwrap
+    seconds: float        # the whole call: mesh, modes, read-back, normalisation
+
+
+def unwrap_charts(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10, tolerance: float = 0.0,
+                  first_round: int = 10, max_batch: int = MAX_BATCH) -> tuple[list, list[BatchCall]]:
+    """Blender's Minimum Stretch on many charts, each round one call for every chart still going.
+
+    ``charts``: ``[(V (n_i, 3), F (m_i, 3))]``.  Returns ``(results, calls)``: per chart a
+    :class:`ChartUV` or the :class:`UnwrapError` (:class:`NotConverged` included) that
+    :func:`unwrap_chart` would raise, and the calls made.  The rounds and the stopping rule are
+    :func:`unwrap_chart`'s; a chart whose batched layout is non-finite, split or fails
+    :func:`check_uv` is redone alone by :func:`unwrap_chart` from its first round, so its reason
+    is the per-chart one.  ``call_seconds`` of a chart: its share, by faces, of each call it was in
+    (a chart redone alone adds its own calls).
+
+    The layouts are not those of :func:`unwrap_chart`: Blender's result for a chart depends on
+    the other charts of its call (:func:`.blender.minimum_stretch_many`).
+    """
+    from .blender import minimum_stretch_many
+
+    plan = schedule(iterations, tolerance, first_round)
+    results: list = [None] * len(charts)
+    history: list[list] = [[] for _ in charts]
+    secs = [0.0] * len(charts)
+    calls: list[BatchCall] = []
+    active = list(range(len(charts)))
+    for k in plan:
+        going = []
+        for lo in range(0, len(active), max_batch):
+            group = active[lo:lo + max_batch]
+            t0 = time.perf_counter()
+            uvs, call = minimum_stretch_many([charts[i] for i in group], k)
+            faces = np.array([len(charts[i][1]) for i in group], dtype=np.float64)
+            calls.append(BatchCall(k, len(group), int(faces.sum()), call, time.perf_counter() - t0))
+            for i, uv, share in zip(group, uvs, faces / max(faces.sum(), 1.0)):
+                V, F = charts[i]
+                secs[i] += call * share
+                try:
+                    if uv is None:
+                        raise UnwrapError("blender_batch_unusable", "")
+                    uv = check_uv(uv, F, "blender")
+                except UnwrapError:  # redo it alone, from the first round: the per-chart reason
+                    try:
+                        results[i] = unwrap_chart(V, F, "blender", iterations, tolerance, first_round)
+                        results[i].call_seconds += secs[i]
+                    except UnwrapError as exc:
+                        if isinstance(exc, NotConverged):
+                            exc.result.call_seconds += secs[i]
+                        results[i] = exc
+                    continue
+                energy = sd_energy(V, F, uv)
+                hist = history[i]
+                change = relative_change(hist[-1][1], energy) if hist else float("nan")
+                hist.append((k, energy))
+                res = ChartUV(uv, secs[i], k, energy, change, bool(tolerance > 0 and change <= tolerance), list(hist))
+                results[i] = res
+                if not res.converged:
+                    going.append(i)
+        active = going
+    for i in active:
+        if tolerance > 0:
+            results[i] = NotConverged(results[i], tolerance)
+    return results, calls
