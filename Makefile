@@ -29,8 +29,12 @@ test-corpus: $(STAMP)
 	$(BIN)/python -m pytest -q -m corpus
 
 # Every speed benchmark; each rewrites its own section of docs/performance.md (scaling: docs/scaling.md)
-# with ratios measured within its run.
+# with ratios measured within its run. bench_speedup and bench_filter run the baseline commit (da4f01a)
+# from a git worktree / archive beside this code.
 bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_speedup.py --write docs/performance.md
+	$(BIN)/python benchmarks/bench_filter.py --write docs/performance.md
+	$(BIN)/python benchmarks/bench_parse.py --write docs/performance.md
 	$(BIN)/python benchmarks/bench_curate.py
 	$(BIN)/python benchmarks/bench_score.py --write docs/performance.md
 	$(BIN)/python benchmarks/bench_evaluate.py --run --write docs/performance.md

@@ -36,9 +36,14 @@ _TIME_MEASURE = r"""
 import glob, json, sys, time
 import numpy as np
 from pathlib import Path
-from artuv_bench.evaluation.benchmarks import fam, load_mesh
-from artuv_bench.evaluation.evaluate import measure
-from artuv_bench.geometry.mesh import Mesh
+try:  # the package's layout since 2026-12-15
+    from artuv_bench.evaluation.benchmarks import fam, load_mesh
+    from artuv_bench.evaluation.evaluate import measure
+    from artuv_bench.geometry.mesh import Mesh
+except ImportError:  # an older checkout (flat root)
+    from artuv_bench.benchmarks import fam, load_mesh
+    from artuv_bench.evaluate import measure
+    from artuv_bench.mesh import Mesh
 results, root, reps = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
 only = set(sys.argv[4].split(",")) if len(sys.argv) > 4 and sys.argv[4] else None
 out = {}

@@ -41,7 +41,10 @@ def worker(split: Path, out: Path) -> dict:
     """Filter every split part with the ``artuv_bench`` first on ``sys.path``; write the parts."""
     from artuv_bench.config import PIPELINES, load_config
     from artuv_bench.curate.filter import Filter
-    from artuv_bench.io.store import read_part, rows_to_table, write_table
+    try:
+        from artuv_bench.io.store import read_part, rows_to_table, write_table
+    except ImportError:  # a checkout before the layout of 2026-12-15 (the baseline)
+        from artuv_bench.store import read_part, rows_to_table, write_table
 
     cfg = load_config(PIPELINES / "artuv200k.toml")
     stage = Filter()
