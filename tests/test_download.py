@@ -15,7 +15,7 @@ from pathlib import Path, PurePosixPath
 import pandas as pd
 import pytest
 
-from artuv_bench import download as dl
+from artuv_bench.io import download as dl
 from artuv_bench.cli import add_download_parser, build_parser
 
 COMMIT = "0123456789abcdef0123456789abcdef01234567"

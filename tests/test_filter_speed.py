@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 import shapely
 
-from artuv_bench import overlap
+from artuv_bench.geometry import overlap
 from artuv_bench.curate.filter import Filter, degenerate_reasons, folded_counts, run_sums
 from artuv_bench.curate.split import island_arrays, island_row
 from artuv_bench.geometry import folded_faces, signed_areas_2d

@@ -14,7 +14,7 @@ import pytest
 
 import bpy
 
-from artuv_bench import blender_import as bi
+from artuv_bench.io import blender_import as bi
 from artuv_bench.curate.ingest import Ingest
 from artuv_bench.io.loaders import FORMATS, load_object
 from artuv_bench.geometry.mesh import MeshError

@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from artuv_bench import loaders
+from artuv_bench.io import loaders
 from artuv_bench.curate import parsed, runner
 from artuv_bench.curate.split import Split
 from artuv_bench.geometry.shapes import bent_strip

@@ -182,7 +182,7 @@ def test_seamgpt_without_its_module_is_a_method_error(monkeypatch):
     """An install without the model code (its module gone) gives a failure reason, not a crash."""
     import dataclasses
 
-    from artuv_bench import seams
+    from artuv_bench.evaluation import seam_providers as seams
     from artuv_bench.evaluation.seam_providers import provide
 
     gone = dataclasses.replace(seams.PROVIDERS["seamgpt"], loader="artuv_bench.models.seamgpt.gone:SeamGPTProvider")
@@ -282,8 +282,8 @@ def test_seam_cache_key_changes_with_the_provider_version_and_options():
 
 
 def test_worker_seam_cache_recomputes_when_the_provider_changes(tmp_path, monkeypatch):
-    from artuv_bench import seams as S
-    from artuv_bench import worker
+    from artuv_bench.evaluation import seam_providers as S
+    from artuv_bench.evaluation import worker
     from artuv_bench.geometry.shapes import cube_six_islands
 
     mesh = cube_six_islands()
