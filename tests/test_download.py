@@ -19,8 +19,8 @@ from artuv_bench.io import download as dl
 from artuv_bench.cli import add_download_parser, build_parser
 
 COMMIT = "0123456789abcdef0123456789abcdef01234567"
-SHIPPED = Path(dl.__file__).parent / "data" / "manifest.csv"
-REALISTIC = Path(dl.__file__).parent / "data" / "realistic_manifest.csv"
+SHIPPED = Path(dl.__file__).parents[1] / "data" / "manifest.csv"
+REALISTIC = Path(dl.__file__).parents[1] / "data" / "realistic_manifest.csv"
 
 
 # ------------------------------------------------------------------------------------------- fixtures
