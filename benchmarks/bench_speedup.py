@@ -156,8 +156,10 @@ def main() -> int:
     cmd = "python benchmarks/bench_speedup.py" + (f" --limit {args.limit}" if args.limit else "") + \
         (f" --corpus {args.corpus}" if args.corpus != "realistic,base" else "") + \
         (f" --settings {args.settings}" if args.settings != "today,default" else "")
-    publish(Path(args.write) if args.write else None, "speedup", "End-to-end curation: before and after",
-            "\n".join(lines), f"`{cmd}`")
+    # one section per kind of run: the baseline comparison at today's settings, and this code at its default
+    key, title = (("speedup", "End-to-end curation: before and after") if "today" in settings else
+                  ("speedup-default", "End-to-end curation at the default settings"))
+    publish(Path(args.write) if args.write else None, key, title, "\n".join(lines), f"`{cmd}`")
     return 0
 
 
