@@ -124,7 +124,9 @@ def main() -> int:
     rev = git("rev-parse", "--short", args.baseline)
     git("worktree", "add", "--detach", str(old), rev)
     lines = [f"Baseline: commit `{rev}` (the code before the issue-15 speed work); new: this checkout. "
-             "Each curation on one core (`--jobs 1`), baseline first, in fresh processes, same machine, same run.", ""]
+             "Each curation on one core (`--jobs 1`), baseline first, in fresh processes, same machine, same run."
+             if "today" in settings or args.compare_default else
+             "This checkout at its default settings (converged Minimum Stretch), one core (`--jobs 1`).", ""]
     try:
         for name in names:
             source, manifest = corpora[name]
