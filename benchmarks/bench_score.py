@@ -243,6 +243,72 @@ def check_run(run: Path) -> tuple[int, int, int, float]:
     return len(parts), same, n_rows, worst
 
 
+def load_old(root: Path):
+    """The package in checkout ``root`` imported under another name (``artuv_bench_old``), beside the new one.
+
+    The package imports itself only relatively, so the old modules see only each other."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("artuv_bench_old", Path(root) / "artuv_bench" / "__init__.py",
+                                                  submodule_search_locations=[str(Path(root) / "artuv_bench")])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["artuv_bench_old"] = module
+    spec.loader.exec_module(module)
+    import importlib
+    return {name: getattr(importlib.import_module(f"artuv_bench_old.curate.{name}"), name.capitalize())
+            for name in ("score", "validate")}
+
+
+def compare_stages(runs: list[Path], old_root: Path, repeats: int) -> tuple[list[str], bool]:
+    """Score and Validate ``process`` of the old checkout and of this code on every part of ``runs``
+    (their own split, unwrap and select parts and configs): the tables written by both, compared byte
+    for byte (and with the run's own), and each stage's CPU time, old and new interleaved part by part,
+    alternating which goes first; each part's least time over ``repeats`` passes, summed."""
+    import json
+
+    from artuv_bench.curate.validate import Validate
+    from artuv_bench.io.store import rows_to_table, write_table
+    old = load_old(old_root)
+    new = {"score": score_mod.Score, "validate": Validate}
+    lines, ok = [], True
+    for run in runs:
+        cfg = json.loads((run / "run.json").read_text())["config"]
+        for stage in ("score", "validate"):
+            cls = new[stage]
+            parts = sorted((run / stage).glob("part-*.parquet"))
+            shards = [{k: pq.read_table(run / k / p.name).to_pandas() for k in cls.inputs} for p in parts]
+            same = same_run = n_rows = 0
+            with tempfile.TemporaryDirectory() as tmp:
+                for p, inputs in zip(parts, shards):
+                    files = []
+                    for which, c in (("old", old[stage]), ("new", cls)):
+                        rows = c().process(inputs, cfg).rows
+                        f = Path(tmp) / f"{which}-{p.name}"
+                        write_table(f, rows_to_table(rows, cls.schema), cls.schema)
+                        files.append(f.read_bytes())
+                        if which == "new":
+                            n_rows += len(rows)
+                    same += files[0] == files[1]
+                    same_run += files[1] == p.read_bytes()
+            best = np.full((2, repeats, len(shards)), np.inf)
+            for k in range(repeats):
+                for j, inputs in enumerate(shards):
+                    for is_new in ((False, True) if (k + j) % 2 == 0 else (True, False)):
+                        c = cls if is_new else old[stage]
+                        t = time.process_time()
+                        c().process(inputs, cfg)
+                        best[int(is_new), k, j] = time.process_time() - t
+            t_old, t_new = best.min(axis=1).sum(axis=1)
+            line = (f"- `{run}`, {stage}: {len(parts)} parts, {n_rows} rows; old and new tables byte-identical in "
+                    f"**{same} of {len(parts)}** parts ({same_run} of {len(parts)} also equal the run's own); CPU s "
+                    f"old {t_old:.2f}, new {t_new:.2f}: **{t_old / t_new:.2f}x** (least of {repeats}, interleaved)")
+            print(line, flush=True)
+            lines.append(line)
+            if same != len(parts):
+                ok = False
+                print(f"ERROR: the new {stage} stage changed a table", file=sys.stderr)
+    return lines, ok
+
+
 def import_seconds(statement: str) -> float:
     """Seconds to run an import ``statement`` in a fresh interpreter (what each worker process pays once)."""
     code = f"import time; t = time.perf_counter(); {statement}; print(time.perf_counter() - t)"
@@ -281,7 +347,16 @@ def main() -> int:
     ap.add_argument("--check", default=None, metavar="RUN",
                     help="also recompute every score part of this earlier curation (its own config) with the new "
                          "code and compare the files byte for byte")
+    ap.add_argument("--stages", nargs="+", default=None, metavar="RUN",
+                    help="instead: the score and validate stages of these curations (kept with their split, unwrap "
+                         "and select parts), the checkout --old against this code: tables byte for byte, CPU time")
+    ap.add_argument("--old", default=None, help="with --stages: a checkout of the code to compare against")
     args = ap.parse_args()
+    if args.stages:
+        if not args.old:
+            ap.error("--stages needs --old")
+        _lines, ok = compare_stages([Path(r) for r in args.stages], Path(args.old), args.repeats)
+        return 0 if ok else 1
     data = Path(args.data)
     cfg = load_config(PIPELINES / "artuv200k.toml")
     tmp = Path(tempfile.mkdtemp(prefix="artuv-bench-score-"))

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
+from ..geometry import face_normals
+from ..geometry.align import align
 from ..solvers import UnwrapError
 from ..solvers.lscm import lscm
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
@@ -60,13 +62,16 @@ class Validate(Stage):
             ms = np.asarray(unw.loc[iid, "uv_unwrap"], dtype=np.float64).reshape(-1, 2)
             row = {"island_id": iid, "object_id": oid, "ssim": float(x), "ssim_lscm": float("nan"),
                    "reproduced_by_lscm": False}
-            rot = ssim_score(V, F, uv, ms, alignment="rotate", **kw)
-            aff = ssim_score(V, F, uv, ms, alignment="affine", **kw)["ssim"]
+            # what the three scores share: the normals' colours, and the Horn alignment of the same two layouts
+            colours = face_normals(V, F) * 0.5 + 0.5 if c["style"] != "silhouette" else None
+            horn = align(ms, uv, F, allow_reflection=c["allow_reflection"])
+            rot = ssim_score(V, F, uv, ms, alignment="rotate", horn=horn, colours=colours, **kw)
+            aff = ssim_score(V, F, uv, ms, alignment="affine", horn=horn, colours=colours, **kw)["ssim"]
             row.update(ssim_rotate=rot["ssim"], ssim_affine=aff, rotation_deg=rot["rotation_deg"],
                        difference=difference_kind(rot["ssim"], aff, upper))
             try:
                 ref, _ = lscm(V, F)
-                s = ssim_score(V, F, uv, ref, alignment=c["alignment"], **kw)["ssim"]
+                s = ssim_score(V, F, uv, ref, alignment=c["alignment"], colours=colours, **kw)["ssim"]
                 row.update(ssim_lscm=s, reproduced_by_lscm=bool(s > upper), **status())
             except UnwrapError as exc:
                 row.update(status(exc.reason, exc.detail, dropped=False))

@@ -64,11 +64,7 @@ def spans(px: np.ndarray, resolution: int, eps: float = RASTER_EPS):
 
 def rasterize(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every covered pixel as ``(face (k,), row (k,), col (k,))`` (see :func:`spans`)."""
-    face, row, c0, c1 = spans(px, resolution, eps)
-    n = c1 - c0 + 1
-    rep = np.repeat(np.arange(len(face)), n)
-    col = c0[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
-    return face[rep], row[rep], col
+    return _pixels_of_spans(*spans(px, resolution, eps))
 
 
 def coverage(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> np.ndarray:
@@ -90,12 +86,18 @@ def silhouette(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> np.n
     """
     px = np.asarray(px, dtype=np.float64)
     shape = (resolution, resolution) if px.ndim == 3 else (len(px), resolution, resolution)
-    m = px.shape[-3]
-    n = int(np.prod(shape))
     face, row, c0, c1 = spans(px.reshape(-1, 3, 2), resolution, eps)  # each triangle on its own
+    return _silhouette_of_spans(face // px.shape[-3], row, c0, c1, shape)
+
+
+def _silhouette_of_spans(layout: np.ndarray, row: np.ndarray, c0: np.ndarray, c1: np.ndarray,
+                         shape: tuple) -> np.ndarray:
+    """The 0/1 images ``shape`` (``(r, r)`` or ``(k, r, r)``) covered by row spans of layouts ``layout``."""
+    resolution = shape[-1]
+    n = int(np.prod(shape))
     if not len(row):
         return np.zeros(shape)
-    base = (face // m) * (resolution * resolution) + row * resolution
+    base = layout * (resolution * resolution) + row * resolution
     start, end = base + c0, base + c1  # flat, end inclusive
     order = np.argsort(start, kind="stable")
     start = start[order]
@@ -111,6 +113,53 @@ def silhouette(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> np.n
     values = np.zeros(len(lengths))
     values[1::2] = 1.0
     return np.repeat(values, lengths).reshape(shape)
+
+
+def _pixels_of_spans(face: np.ndarray, row: np.ndarray, c0: np.ndarray, c1: np.ndarray):
+    """Every pixel of row spans as ``(face, row, col)``, in the spans' order (as :func:`rasterize`)."""
+    n = c1 - c0 + 1
+    rep = np.repeat(np.arange(len(face)), n)
+    col = c0[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
+    return face[rep], row[rep], col
+
+
+def render_layouts(UV: np.ndarray, F: np.ndarray, resolution: int, styles=STYLES, *,
+                   V: np.ndarray | None = None, origin: np.ndarray, scale: float,
+                   colours: np.ndarray | None = None) -> dict:
+    """Several styles of a stack of layouts ``UV (k, n, 2)`` of the same faces, rasterised once.
+
+    Returns ``{style: (k, r, r[, 3])}``, each image exactly what :func:`render_uv` draws for that
+    layout and style in the frame ``origin, scale``: the row spans of every triangle of every
+    layout are found once (:func:`spans` treats each triangle on its own) and drawn in each style.
+    """
+    styles = tuple(styles)
+    for st in styles:
+        if st not in STYLES:
+            raise ValueError(f"unknown render style {st!r}; choose from {STYLES}")
+    UV = np.asarray(UV, dtype=np.float64)
+    k, m = len(UV), len(F)
+    px = (UV - origin) * scale
+    px[..., 1] = resolution - px[..., 1]
+    face, row, c0, c1 = spans(px[..., F, :].reshape(-1, 3, 2), resolution)
+    layout = face // m
+    out = {}
+    if "silhouette" in styles:
+        out["silhouette"] = _silhouette_of_spans(layout, row, c0, c1, (k, resolution, resolution))
+    if "normals" in styles:
+        if colours is None:
+            if V is None:
+                raise ValueError("style 'normals' needs the 3D vertices V")
+            colours = face_normals(V, F) * 0.5 + 0.5
+        # every covered pixel, as an index into the k flattened images, in the spans' order (faces
+        # ascending within each layout, as render_uv writes them: where faces overlap the last one shows)
+        n = c1 - c0 + 1
+        rep = np.repeat(np.arange(len(face)), n)
+        start = (layout * resolution + row) * resolution + c0
+        pixel = start[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
+        img = np.zeros((k, resolution, resolution, 3))
+        img.reshape(-1, 3)[pixel] = colours[(face - layout * m)[rep]]
+        out["normals"] = img
+    return {st: out[st] for st in styles}
 
 
 def render_uv(UV: np.ndarray, F: np.ndarray, resolution: int, *, style: str = "silhouette",

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry.align import align, box_angle, quarter_turn_nearest
-from ..geometry.render import frame, render_uv
+from ..geometry.render import frame, render_layouts
 
 
 def _ssim_map(x: np.ndarray, y: np.ndarray, win_size: int, data_range: float, K1: float = 0.01,
@@ -113,6 +113,48 @@ def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float
     return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
 
 
+def structural_similarities(pairs, *, data_range: float, win_size: int = 7) -> list:
+    """``[structural_similarity(a, b, data_range=..., win_size=...) for a, b in pairs]``, bit for bit,
+    for pairs of images drawn from one coverage (the channels and styles of two renders): one box for all.
+
+    Each pair's filtered images are exact on any box that holds its drawn pixels grown by
+    ``win_size // 2 + 1`` (see :func:`structural_similarity`), so every pair is computed on the
+    union of the pairs' boxes; a pair with nothing drawn gets an all-ones map, which
+    is what the full images give.  When that box is too small, each pair goes to
+    :func:`structural_similarity` on its own.
+    """
+    pad = (win_size - 1) // 2
+    shape = pairs[0][0].shape if pairs else None
+    one_by_one = lambda: [structural_similarity(a, b, data_range=data_range, win_size=win_size)  # noqa: E731
+                          for a, b in pairs]
+    if not pairs or any(a.ndim != 2 or a.shape != shape or b.shape != shape or a.dtype != np.float64
+                        or b.dtype != np.float64 for a, b in pairs) or win_size % 2 != 1 or min(shape) < win_size:
+        return one_by_one()
+    drawn = np.zeros(shape, dtype=bool)
+    for a, b in pairs:
+        drawn |= a != 0
+        drawn |= b != 0
+    rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+    if not len(rows):
+        return one_by_one()
+    H, W = shape
+    y0, y1 = max(rows[0] - pad - 1, 0), min(rows[-1] + pad + 2, H)
+    x0, x1 = max(cols[0] - pad - 1, 0), min(cols[-1] + pad + 2, W)
+    if y1 - y0 < win_size or x1 - x0 < win_size:
+        return one_by_one()
+    out = []
+    S = np.ones(shape)
+    for a, b in pairs:
+        box = _ssim_map(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]),
+                        win_size, data_range)
+        S[y0:y1, x0:x1] = box
+        S[y1:, x0:x1] = box[-1]
+        S[y0:y1, x1:] = box[:, -1:]
+        S[y1:, x1:] = box[-1, -1]
+        out.append(S[pad:H - pad, pad:W - pad].mean(dtype=np.float64))  # (the ones outside the box stay)
+    return out
+
+
 ALIGNMENTS = ("none", "box", "translate_scale", "quarter", "axis", "rotate", "affine")
 SCORE_STYLES = ("silhouette", "normals", "both")
 
@@ -180,18 +222,20 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
     src = uv_unwrap * np.array([-1.0, 1.0]) if reflected else uv_unwrap
     if alignment == "box":
         return unit_box(uv_artist), unit_box(src), True, reflected
+    # the Horn alignment's target is the normalised artist UV (the same function of the same array)
+    P = horn.target if horn is not None else normalise(uv_artist)
     if alignment == "translate_scale":
-        return normalise(uv_artist), normalise(src), False, reflected
+        return P, normalise(src), False, reflected
     if alignment == "affine":
         X = np.c_[uv_unwrap, np.ones(len(uv_unwrap))]
         A, *_ = np.linalg.lstsq(X, uv_artist, rcond=None)
         c = uv_artist.mean(axis=0)
         r = float(np.sqrt(((uv_artist - c) ** 2).sum(axis=1).mean())) or 1.0
         return (uv_artist - c) / r, (X @ A - c) / r, False, False
-    if alignment == "axis":
-        return normalise(uv_artist), axis_align(src, uv_artist), False, reflected
+    if alignment == "axis":  # axis_align(src, uv_artist)
+        Q = normalise(src)
+        return P, quarter_turn_nearest(Q, P, box_angle(Q)), False, reflected
     if alignment == "quarter":
-        P = normalise(uv_artist)
         return P, quarter_turn_nearest(normalise(src), P), False, reflected
     al = horn if horn is not None else align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
     return al.target, al.source, False, al.reflected
@@ -199,14 +243,21 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
 
 def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: np.ndarray, *,
                resolution: int = 256, style: str = "silhouette", allow_reflection: bool = True,
-               margin_px: int = 4, alignment: str = "rotate", horn=None) -> dict:
+               margin_px: int = 4, alignment: str = "rotate", horn=None,
+               colours: np.ndarray | None = None) -> dict:
     """Place both layouts (:func:`placed`), render both, SSIM.
 
     Returns ``ssim`` and, whatever the alignment, the similarity fit of the unwrap onto the
     artist UV: ``l1_aligned`` (mean per-vertex L1 after it, RMS-radius units),
     ``rotation_deg`` (its rotation), ``reflected``.  ``style = "both"`` is the mean of the
     silhouette and the normals SSIM.  ``horn``: the :func:`~artuv_bench.geometry.align.align` of the same two
-    layouts with the same ``allow_reflection``, when the caller scores them under several alignments.
+    layouts with the same ``allow_reflection``, when the caller scores them under several alignments;
+    ``colours``: the normals style's face colours, ``face_normals(V, F) * 0.5 + 0.5``, when the caller has them.
+
+    Both layouts, in every style asked for, are rasterised once (:func:`~artuv_bench.geometry.render.
+    render_layouts`) and all SSIMs computed together (:func:`structural_similarities`); the values are
+    those of rendering each layout and style with ``render_uv`` and scoring each with
+    :func:`structural_similarity`, bit for bit.
     """
     if style not in SCORE_STYLES:
         raise ValueError(f"unknown score style {style!r}; choose from {SCORE_STYLES}")
@@ -217,9 +268,22 @@ def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: n
         origin = np.full(2, -margin_px / scale)
     else:
         origin, scale = frame(source, target, resolution=resolution, margin_px=margin_px)
+    styles = ("silhouette", "normals") if style == "both" else (style,)
+    images = render_layouts(np.stack([target, source]), F, resolution, styles, V=V, origin=origin, scale=scale,
+                            colours=colours)
+    pairs = []
+    for st in styles:
+        a, b = images[st]
+        pairs += [(a, b)] if a.ndim == 2 else [(a[..., ch], b[..., ch]) for ch in range(a.shape[-1])]
+    means = iter(structural_similarities(pairs, data_range=1.0))
     values = []
-    for st in (("silhouette", "normals") if style == "both" else (style,)):
-        a, b = render_uv(np.stack([target, source]), F, resolution, style=st, V=V, origin=origin, scale=scale)
-        values.append(structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None))
+    for st in styles:
+        if images[st].ndim == 3:
+            values.append(next(means))
+        else:  # as structural_similarity(..., channel_axis=-1): the channels' mean
+            mssim = np.empty(images[st].shape[-1], dtype=np.float64)
+            for ch in range(len(mssim)):
+                mssim[ch] = next(means)
+            values.append(mssim.mean())
     return {"ssim": float(np.mean(values)), "l1_aligned": al.l1, "rotation_deg": al.angle_deg,
             "reflected": al.reflected}
