@@ -156,8 +156,11 @@ def render_layouts(UV: np.ndarray, F: np.ndarray, resolution: int, styles=STYLES
         rep = np.repeat(np.arange(len(face)), n)
         start = (layout * resolution + row) * resolution + c0
         pixel = start[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
-        img = np.zeros((k, resolution, resolution, 3))
-        img.reshape(-1, 3)[pixel] = colours[(face - layout * m)[rep]]
+        which = np.zeros(k * resolution * resolution, dtype=np.int64)  # 0: background, else the face + 1
+        which[pixel] = (face - layout * m + 1)[rep]
+        table = np.zeros((len(F) + 1, 3))
+        table[1:] = colours
+        img = np.take(table, which, axis=0).reshape(k, resolution, resolution, 3)
         out["normals"] = img
     return {st: out[st] for st in styles}
 
