@@ -206,3 +206,122 @@ def test_ssim_score_is_the_old_pipelines_value_bit_for_bit():
                         for U in (al.target, al.source)]
             want = skimage_ssim(*imgs, data_range=1.0, channel_axis=-1 if style == "normals" else None)
             assert np.float64(got["ssim"]).tobytes() == np.float64(want).tobytes()
+
+
+def _layouts_with_overlaps(rng, k):
+    """Two layouts of the same random faces (overlapping, some degenerate, some off the image) and colours."""
+    px = _random_triangles(rng, k)
+    m = len(px)
+    V = rng.normal(0, 1, (3 * m, 3))
+    F = np.arange(3 * m).reshape(m, 3)
+    UV = np.stack([px.reshape(-1, 2), (px + rng.normal(0, 2, px.shape)).reshape(-1, 2)]) / 40.0
+    return V, F, UV
+
+
+def test_render_layouts_draws_each_style_as_render_uv_does():
+    """One rasterisation, every style: each image equal to render_uv's of that layout and style
+    (overlapping faces too: where they overlap, the later face shows, as render_uv writes them)."""
+    from artuv_bench.geometry.render import render_layouts
+    rng = np.random.default_rng(11)
+    overlapped = 0
+    for k in range(120):
+        V, F, UV = _layouts_with_overlaps(rng, k)
+        r = int(rng.integers(7, 48))
+        origin, scale = np.array([rng.uniform(-0.3, 0.1), rng.uniform(-0.3, 0.1)]), r * rng.uniform(0.6, 1.4)
+        got = render_layouts(UV, F, r, V=V, origin=origin, scale=scale)
+        assert list(got) == ["silhouette", "normals"]
+        for style, imgs in got.items():
+            assert imgs.shape[:3] == (2, r, r)
+            for img, U in zip(imgs, UV):
+                want = render_uv(U, F, r, style=style, V=V, origin=origin, scale=scale)
+                assert img.dtype == want.dtype and np.array_equal(img, want), (k, style)
+        if len(F):
+            px = (UV[0] - origin) * scale
+            px[:, 1] = r - px[:, 1]
+            from artuv_bench.geometry.render import coverage
+            overlapped += bool((coverage(px[F], r) > 1).any())
+    assert overlapped > 20  # the write order was exercised
+    V, F, UV = _layouts_with_overlaps(rng, 1)
+    only = render_layouts(UV, F, 32, ("normals",), V=V, origin=np.zeros(2), scale=32.0)
+    assert list(only) == ["normals"]
+    with pytest.raises(ValueError, match="needs the 3D vertices"):
+        render_layouts(UV, F, 32, ("normals",), origin=np.zeros(2), scale=32.0)
+    with pytest.raises(ValueError, match="unknown render style"):
+        render_layouts(UV, F, 32, ("checker",), V=V, origin=np.zeros(2), scale=32.0)
+
+
+def test_structural_similarities_on_one_box_are_each_pairs_value_bit_for_bit():
+    """The channels and styles of two renders on the union box: each pair's structural_similarity
+    (hence scikit-image's), also for a channel with nothing drawn and for boxes at the border."""
+    from skimage.metrics import structural_similarity as skimage_ssim
+
+    from artuv_bench.geometry.render import render_layouts
+    from artuv_bench.metrics.similarity import structural_similarities, structural_similarity
+    rng = np.random.default_rng(13)
+    n = 0
+    for k in range(80):
+        V, F, UV = _layouts_with_overlaps(rng, k)
+        r = int(rng.integers(7, 48))
+        imgs = render_layouts(UV, F, r, V=V, origin=np.array([-0.1, -0.1]), scale=r * rng.uniform(0.5, 1.5))
+        (sa, sb), (na, nb) = imgs["silhouette"], imgs["normals"]
+        if k % 4 == 0:
+            na[..., 1] = 0.0  # a channel with nothing drawn in both images
+        pairs = [(sa, sb)] + [(na[..., ch], nb[..., ch]) for ch in range(3)]
+        if k % 5 == 0:
+            pairs.append((sa * rng.uniform(0, 1, sa.shape), sb))  # grey levels
+        got = structural_similarities(pairs, data_range=1.0)
+        for (a, b), g in zip(pairs, got):
+            want = skimage_ssim(a, b, data_range=1.0)
+            assert np.float64(g).tobytes() == np.float64(want).tobytes(), (k, g, want)
+            assert np.float64(g).tobytes() == np.float64(structural_similarity(a, b, data_range=1.0)).tobytes()
+            n += 1
+    assert n > 300
+    assert structural_similarities([], data_range=1.0) == []
+    tiny = np.zeros((8, 9))
+    tiny[0, 0] = 1  # a box too small for the window: each pair on its own (scikit-image)
+    got = structural_similarities([(tiny, np.zeros((8, 9))), (np.zeros((8, 9)), np.zeros((8, 9)))], data_range=1.0)
+    assert [np.float64(g).tobytes() for g in got] == [
+        np.float64(skimage_ssim(tiny, np.zeros((8, 9)), data_range=1.0)).tobytes(), np.float64(1.0).tobytes()]
+
+
+def _straightforward_ssim_score(V, F, uv_artist, uv_unwrap, *, resolution, style, allow_reflection, margin_px,
+                                alignment):
+    """ssim_score as it was: each style rendered with render_uv, each SSIM with structural_similarity."""
+    from artuv_bench.metrics.similarity import placed, structural_similarity
+    al = align(uv_unwrap, uv_artist, F, allow_reflection=allow_reflection)
+    target, source, unit, _ = placed(uv_unwrap, uv_artist, F, alignment, allow_reflection)
+    if unit:
+        s = float(resolution - 2 * margin_px)
+        origin, scale = np.full(2, -margin_px / s), s
+    else:
+        origin, scale = frame(source, target, resolution=resolution, margin_px=margin_px)
+    values = []
+    for st in (("silhouette", "normals") if style == "both" else (style,)):
+        a, b = render_uv(np.stack([target, source]), F, resolution, style=st, V=V, origin=origin, scale=scale)
+        values.append(structural_similarity(a, b, data_range=1.0, channel_axis=-1 if a.ndim == 3 else None))
+    return {"ssim": float(np.mean(values)), "l1_aligned": al.l1, "rotation_deg": al.angle_deg,
+            "reflected": al.reflected}
+
+
+def test_ssim_score_shared_renders_and_inputs_are_the_straightforward_values_bit_for_bit():
+    """All styles and alignments; a caller's Horn alignment and normals' colours change no bit."""
+    from artuv_bench.geometry import face_normals
+    from artuv_bench.metrics.similarity import ALIGNMENTS
+    rng = np.random.default_rng(17)
+    base, curved = bent_strip(), bent_strip(straightened=False)
+    colours = face_normals(base.V, base.F) * 0.5 + 0.5
+    for k in range(6):
+        uv_unwrap = (curved.UV + rng.normal(0, 0.03, curved.UV.shape)) @ rot(rng.uniform(0, 360)).T + 3.0
+        if k % 2:
+            uv_unwrap = uv_unwrap * [-1, 1]
+        for alignment in ALIGNMENTS:
+            for style in ("silhouette", "normals", "both"):
+                kw = dict(resolution=int(rng.choice([24, 64])), style=style, allow_reflection=bool(k % 3),
+                          margin_px=k % 5, alignment=alignment)
+                want = _straightforward_ssim_score(base.V, base.F, base.UV, uv_unwrap, **kw)
+                horn = align(uv_unwrap, base.UV, base.F, allow_reflection=kw["allow_reflection"])
+                for extra in ({}, {"horn": horn, "colours": colours}):
+                    got = ssim_score(base.V, base.F, base.UV, uv_unwrap, **kw, **extra)
+                    assert got.keys() == want.keys()
+                    for key in want:
+                        assert np.float64(got[key]).tobytes() == np.float64(want[key]).tobytes(), (k, kw, key)
