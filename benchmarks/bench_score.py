@@ -1,6 +1,7 @@
 """The curation's score stage (render both UV islands, SSIM), old path against new, in one run.
 
     python benchmarks/bench_score.py [--data DIR] [--limit N] [--repeats R] [--check RUN] [--write docs/performance.md]
+    python benchmarks/bench_score.py --stages RUN [RUN ...] --old CHECKOUT [--repeats R]
 
 Curates the first N base meshes of the artist corpus once (the new code; its tables do not depend
 on the scoring path), then, on the islands of that run, times the stage's ``process`` as it was
@@ -9,6 +10,11 @@ the full images) and as it is, interleaved shard by shard, ``R`` times.  Every o
 identical (SSIM bit for bit), also with the ``normals`` style.  A second, instrumented pass
 splits each path's time into its parts.  Not a test: it takes a minute or more and its absolute
 numbers depend on the machine; the ratios are measured within the run.
+
+``--stages``: the score and validate stages of kept curations (their split, unwrap and select parts,
+their own configs), the package in ``CHECKOUT`` (imported beside this one as ``artuv_bench_old``)
+against this code: each part's tables written by both and compared byte for byte (and with the
+run's own), and each stage's CPU time, old and new interleaved part by part.
 """
 from __future__ import annotations
 

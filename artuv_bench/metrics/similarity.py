@@ -222,8 +222,8 @@ def placed(uv_unwrap: np.ndarray, uv_artist: np.ndarray, F: np.ndarray, alignmen
     src = uv_unwrap * np.array([-1.0, 1.0]) if reflected else uv_unwrap
     if alignment == "box":
         return unit_box(uv_artist), unit_box(src), True, reflected
-    # the Horn alignment's target is the normalised artist UV (the same function of the same array)
-    P = horn.target if horn is not None else normalise(uv_artist)
+    # the Horn alignment's target is the normalised artist UV (the same function of the same float64 array)
+    P = horn.target if horn is not None and uv_artist.dtype == np.float64 else normalise(uv_artist)
     if alignment == "translate_scale":
         return P, normalise(src), False, reflected
     if alignment == "affine":
