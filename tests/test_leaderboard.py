@@ -175,6 +175,38 @@ def test_report_loads_in_headless_chromium(tmp_path, monkeypatch):
     assert (big < 40).mean() > 0.2 and (big > 200).mean() > 0.2 and (grid < 40).mean() < 0.1
 
 
+def test_a_rebuilt_report_drops_pictures_no_page_refers_to(tmp_path):
+    """Pictures of a configuration that is gone from the results are deleted when the report is built
+    again; the pictures the pages show, and files outside the benchmarks' folders, stay."""
+    from artuv_bench.evaluation.benchmarks import custom
+    from artuv_bench.evaluation.evaluate import EvalConfig, evaluate
+    from artuv_bench.geometry.shapes import cylinder_three_islands
+    from artuv_bench.io.writers import save
+
+    folder = tmp_path / "meshes"
+    save(cylinder_three_islands(16), folder / "cyl.obj")
+    res = tmp_path / "results"
+    evaluate(EvalConfig("xatlas", custom(folder), None, out=res, timeout=60), progress=False)
+    out = tmp_path / "lb"
+    build(res, out)
+    report = out / "report"
+    shown = sorted(p.relative_to(report) for p in report.rglob("*.png"))
+    assert len(shown) == 1 + 3 * 2  # the summary plot, 3 views x (thumbnail, full size)
+    stale = report / "custom" / "cyl" / "xatlas__seams__-__000000_layout_full.png"
+    stale.write_bytes((report / shown[-1]).read_bytes())
+    (report / "custom" / "old-mesh").mkdir()
+    (report / "custom" / "old-mesh" / "x_thumb.png").write_bytes(b"png")
+    (report / "notes.png").write_bytes(b"mine")
+    build(res, out)
+    assert not stale.exists() and not (report / "custom" / "old-mesh").exists()
+    assert (report / "notes.png").exists()
+    assert sorted(p.relative_to(report) for p in (report / "custom").rglob("*.png")) == \
+        [p for p in shown if p.parts[0] == "custom"]
+    page = (report / "custom.html").read_text()
+    assert all((report / src).is_file() for src in
+               [s.split("'")[0] for s in page.split("src='")[1:]] + [s.split("'")[0] for s in page.split("data-full='")[1:]])
+
+
 def test_paired_comparison_of_a_method_against_its_initialisation(tmp_path):
     from artuv_bench.publish.leaderboard import paired
     root = tmp_path / "results"

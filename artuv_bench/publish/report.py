@@ -217,9 +217,11 @@ def build_report(df: pd.DataFrame, results: Path, out: Path, reported: dict, max
              "<p>Generated from the results folder by <code>artuv-bench leaderboard</code>; the tables are in "
              "the Markdown files beside this folder. One page per benchmark:</p><ul>"]
     pages = []
+    written: set[Path] = set()   # every picture of this build (the rest under a benchmark's folder is stale)
     for bench in sorted(df["benchmark"].unique()):
         d = df[df["benchmark"] == bench]
         summary_plot(df, bench, out / bench / "summary.png", reported.get(bench))
+        written.add((out / bench / "summary.png").resolve())
         page = f"{_slug(bench)}.html"
         pages.append((bench, page))
         entries = sorted(d["entry"].unique())
@@ -272,6 +274,7 @@ def build_report(df: pd.DataFrame, results: Path, out: Path, reported: dict, max
                                     face_distortion(geo.V, geo.F, raw)))}
                     for k, img in rendered.items():
                         thumb, full = _write_image(img, out, f"{rel}_{k}")
+                        written.update({(out / thumb).resolve(), (out / full).resolve()})
                         iid = _slug(f"{mesh}--{entry}--{k}")
                         alt = html.escape(f"{mesh}, {entry}: {VIEWS[k]}")
                         imgs += (f"<img class='t v {k}' id='{iid}' src='{html.escape(thumb)}' "
@@ -293,4 +296,24 @@ def build_report(df: pd.DataFrame, results: Path, out: Path, reported: dict, max
     index.append("</body></html>")
     path = out / "index.html"
     path.write_text("\n".join(index), encoding="utf-8")
+    _drop_stale_images(out, [b for b, _ in pages], written)
     return path
+
+
+def _drop_stale_images(out: Path, benches: list[str], written: set[Path]) -> list[Path]:
+    """Delete the ``.png`` files under ``out/<benchmark>/`` of the benchmarks just built that this build
+    did not write (pictures of configurations that are gone: no page refers to them), and folders left
+    empty.  Returns the deleted files.  Nothing outside those folders is touched."""
+    gone = []
+    for bench in benches:
+        folder = out / bench
+        if not folder.is_dir():
+            continue
+        for png in sorted(folder.rglob("*.png")):
+            if png.resolve() not in written:
+                png.unlink()
+                gone.append(png)
+        for d in sorted((p for p in folder.rglob("*") if p.is_dir()), key=lambda p: -len(p.parts)):
+            if not any(d.iterdir()):
+                d.rmdir()
+    return gone
