@@ -108,6 +108,17 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
     return out.reshape(-1, 2).astype(np.float64)
 
 
+def _timed_minimum_stretch(iterations: int, timing: dict):
+    """The ``operate`` of :func:`uv_operator` for Minimum Stretch: one ``bpy.ops.uv.unwrap``, its
+    seconds stored in ``timing["s"]``."""
+    def operate(bpy):
+        t0 = time.perf_counter()
+        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
+                          fill_holes=False, correct_aspect=False)
+        timing["s"] = time.perf_counter() - t0
+    return operate
+
+
 def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
     """Unwrap one chart; returns ``(uv (n, 2), seconds inside bpy.ops.uv.unwrap)``.
 
@@ -115,14 +126,7 @@ def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple
     only cut Blender sees; no interior edge is a seam.
     """
     timing = {}
-
-    def operate(bpy):
-        t0 = time.perf_counter()
-        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
-                          fill_holes=False, correct_aspect=False)
-        timing["s"] = time.perf_counter() - t0
-
-    loop_uv = uv_operator(V, F, operate)
+    loop_uv = uv_operator(V, F, _timed_minimum_stretch(iterations, timing))
     uv = np.zeros((len(V), 2))
     uv[F.ravel()] = loop_uv
     if np.abs(uv[F.ravel()] - loop_uv).max(initial=0.0) > 1e-6:
@@ -167,14 +171,7 @@ def minimum_stretch_many(charts: list[tuple[np.ndarray, np.ndarray]], iterations
     V = np.vstack([v for v, _ in charts])
     F = np.vstack([f + o for (_, f), o in zip(charts, offsets)])
     timing = {}
-
-    def operate(bpy):
-        t0 = time.perf_counter()
-        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
-                          fill_holes=False, correct_aspect=False)
-        timing["s"] = time.perf_counter() - t0
-
-    loop_uv = uv_operator(V, F, operate)
+    loop_uv = uv_operator(V, F, _timed_minimum_stretch(iterations, timing))
     out, lo = [], 0
     for v, f in charts:
         lu = loop_uv[lo:lo + f.size]
