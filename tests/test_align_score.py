@@ -303,8 +303,11 @@ def _straightforward_ssim_score(V, F, uv_artist, uv_unwrap, *, resolution, style
             "reflected": al.reflected}
 
 
-def test_ssim_score_shared_renders_and_inputs_are_the_straightforward_values_bit_for_bit():
-    """All styles and alignments; a caller's Horn alignment and normals' colours change no bit."""
+@pytest.mark.parametrize("numba", ["1", "0"])
+def test_ssim_score_shared_renders_and_inputs_are_the_straightforward_values_bit_for_bit(numba, monkeypatch):
+    """All styles and alignments; a caller's Horn alignment and normals' colours change no bit; with
+    the compiled SSIM kernel and without it (``ARTUV_BENCH_NUMBA=0``)."""
+    monkeypatch.setenv("ARTUV_BENCH_NUMBA", numba)
     from artuv_bench.geometry import face_normals
     from artuv_bench.metrics.similarity import ALIGNMENTS
     rng = np.random.default_rng(17)
@@ -325,3 +328,59 @@ def test_ssim_score_shared_renders_and_inputs_are_the_straightforward_values_bit
                     assert got.keys() == want.keys()
                     for key in want:
                         assert np.float64(got[key]).tobytes() == np.float64(want[key]).tobytes(), (k, kw, key)
+
+
+def test_ssim_kernel_is_scipy_and_numpys_map_bit_for_bit():
+    """The compiled kernel against _ssim_map (scipy's uniform filters, scikit-image's arithmetic) on
+    random grey, binary, constant-block and sparse images, lines from the window's length up,
+    and on non-contiguous views (the channels of a render)."""
+    pytest.importorskip("numba")
+    from artuv_bench.metrics.similarity import _ssim_map, ssim_kernel, ssim_maps
+    assert ssim_kernel() is not None
+    rng = np.random.default_rng(23)
+    checked = 0
+    for trial in range(160):
+        h, w = (int(v) for v in rng.integers(7, 90, 2))
+        X, Y = rng.random((3, h, w)), rng.random((3, h, w))
+        if trial % 4 == 0:
+            X, Y = (X > 0.5) * 1.0, (Y > 0.3) * 1.0
+        elif trial % 4 == 1:
+            X[:, :, : w // 2] = 0.5
+            Y[X > 0.7] = 1.0
+        elif trial % 4 == 2:
+            X[X < 0.9], Y[Y < 0.95] = 0.0, 0.0
+        if trial % 3 == 0:  # channels of a (..., 3) image: strided
+            X, Y = np.moveaxis(np.moveaxis(X, 0, -1).copy(), -1, 0), np.moveaxis(np.moveaxis(Y, 0, -1).copy(), -1, 0)
+            assert not X[0].flags.c_contiguous
+        win = int(rng.choice([3, 5, 7])) if trial % 5 == 0 else 7
+        got = ssim_maps(X, Y, win, 1.0)
+        for k in range(len(X)):
+            want = _ssim_map(np.ascontiguousarray(X[k]), np.ascontiguousarray(Y[k]), win, 1.0)
+            assert got[k].tobytes() == want.tobytes(), (trial, k)
+            checked += 1
+    assert checked == 480
+
+
+def test_ssim_kernel_can_be_switched_off(monkeypatch):
+    from artuv_bench.metrics.similarity import ssim_kernel
+    monkeypatch.setenv("ARTUV_BENCH_NUMBA", "0")
+    assert ssim_kernel() is None
+
+
+def test_draw_spans_in_a_window_is_the_crop_of_the_full_render():
+    """Any window holding every span (not square, not at the origin) draws what the full render has there."""
+    from artuv_bench.geometry.render import draw_spans, layout_spans, render_layouts
+    rng = np.random.default_rng(29)
+    for k in range(60):
+        V, F, UV = _layouts_with_overlaps(rng, k)
+        r = int(rng.integers(7, 48))
+        origin, scale = np.array([rng.uniform(-0.3, 0.1), rng.uniform(-0.3, 0.1)]), r * rng.uniform(0.3, 0.9)
+        sp = layout_spans(UV, F, r, origin=origin, scale=scale)
+        if not len(sp[2]):
+            continue
+        y0, y1 = int(rng.integers(0, sp[2].min() + 1)), int(rng.integers(sp[2].max() + 1, r + 1))
+        x0, x1 = int(rng.integers(0, sp[3].min() + 1)), int(rng.integers(sp[4].max() + 1, r + 1))
+        full = render_layouts(UV, F, r, V=V, origin=origin, scale=scale)
+        got = draw_spans(sp, len(UV), F, window=(y0, y1, x0, x1), V=V)
+        for style in full:
+            assert np.array_equal(got[style], full[style][:, y0:y1, x0:x1]), (k, style)

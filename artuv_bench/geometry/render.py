@@ -92,12 +92,12 @@ def silhouette(px: np.ndarray, resolution: int, eps: float = RASTER_EPS) -> np.n
 
 def _silhouette_of_spans(layout: np.ndarray, row: np.ndarray, c0: np.ndarray, c1: np.ndarray,
                          shape: tuple) -> np.ndarray:
-    """The 0/1 images ``shape`` (``(r, r)`` or ``(k, r, r)``) covered by row spans of layouts ``layout``."""
-    resolution = shape[-1]
+    """The 0/1 images ``shape`` (``(h, w)`` or ``(k, h, w)``) covered by row spans of layouts ``layout``."""
+    h, w = shape[-2:]
     n = int(np.prod(shape))
     if not len(row):
         return np.zeros(shape)
-    base = layout * (resolution * resolution) + row * resolution
+    base = layout * (h * w) + row * w
     start, end = base + c0, base + c1  # flat, end inclusive
     order = np.argsort(start, kind="stable")
     start = start[order]
@@ -123,28 +123,37 @@ def _pixels_of_spans(face: np.ndarray, row: np.ndarray, c0: np.ndarray, c1: np.n
     return face[rep], row[rep], col
 
 
-def render_layouts(UV: np.ndarray, F: np.ndarray, resolution: int, styles=STYLES, *,
-                   V: np.ndarray | None = None, origin: np.ndarray, scale: float,
-                   colours: np.ndarray | None = None) -> dict:
-    """Several styles of a stack of layouts ``UV (k, n, 2)`` of the same faces, rasterised once.
-
-    Returns ``{style: (k, r, r[, 3])}``, each image exactly what :func:`render_uv` draws for that
-    layout and style in the frame ``origin, scale``: the row spans of every triangle of every
-    layout are found once (:func:`spans` treats each triangle on its own) and drawn in each style.
-    """
-    styles = tuple(styles)
-    for st in styles:
-        if st not in STYLES:
-            raise ValueError(f"unknown render style {st!r}; choose from {STYLES}")
+def layout_spans(UV: np.ndarray, F: np.ndarray, resolution: int, *, origin: np.ndarray, scale: float):
+    """The row spans of every triangle of a stack of layouts ``UV (k, n, 2)`` of the faces ``F`` in the
+    frame ``origin, scale``: ``(layout, face, row, col_start, col_end)`` (``face`` within its layout;
+    see :func:`spans`), the layouts one after the other, faces ascending within each."""
     UV = np.asarray(UV, dtype=np.float64)
-    k, m = len(UV), len(F)
+    m = len(F)
     px = (UV - origin) * scale
     px[..., 1] = resolution - px[..., 1]
     face, row, c0, c1 = spans(px[..., F, :].reshape(-1, 3, 2), resolution)
     layout = face // m
+    return layout, face - layout * m, row, c0, c1
+
+
+def draw_spans(layout_span, k: int, F: np.ndarray, styles=STYLES, *, window: tuple[int, int, int, int],
+               V: np.ndarray | None = None, colours: np.ndarray | None = None) -> dict:
+    """The images of :func:`layout_spans` output, cropped to ``window = (y0, y1, x0, x1)`` (which must
+    hold every span): ``{style: (k, h, w[, 3])}``, each pixel what :func:`render_uv` draws there.
+
+    The normals' channels lie channel by channel in memory (the array is a view of ``(3, k, h, w)``), so
+    each channel of each layout is one contiguous image."""
+    styles = tuple(styles)
+    for st in styles:
+        if st not in STYLES:
+            raise ValueError(f"unknown render style {st!r}; choose from {STYLES}")
+    layout, face, row, c0, c1 = layout_span
+    y0, y1, x0, x1 = window
+    h, w = y1 - y0, x1 - x0
+    row, c0, c1 = row - y0, c0 - x0, c1 - x0
     out = {}
     if "silhouette" in styles:
-        out["silhouette"] = _silhouette_of_spans(layout, row, c0, c1, (k, resolution, resolution))
+        out["silhouette"] = _silhouette_of_spans(layout, row, c0, c1, (k, h, w))
     if "normals" in styles:
         if colours is None:
             if V is None:
@@ -154,15 +163,34 @@ def render_layouts(UV: np.ndarray, F: np.ndarray, resolution: int, styles=STYLES
         # ascending within each layout, as render_uv writes them: where faces overlap the last one shows)
         n = c1 - c0 + 1
         rep = np.repeat(np.arange(len(face)), n)
-        start = (layout * resolution + row) * resolution + c0
+        start = (layout * h + row) * w + c0
         pixel = start[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
-        which = np.zeros(k * resolution * resolution, dtype=np.int64)  # 0: background, else the face + 1
-        which[pixel] = (face - layout * m + 1)[rep]
-        table = np.zeros((len(F) + 1, 3))
-        table[1:] = colours
-        img = np.take(table, which, axis=0).reshape(k, resolution, resolution, 3)
-        out["normals"] = img
+        which = np.zeros(k * h * w, dtype=np.int64)  # 0: background, else the face + 1
+        which[pixel] = (face + 1)[rep]
+        table = np.zeros((3, len(F) + 1))
+        table[:, 1:] = np.asarray(colours, dtype=np.float64).T
+        img = np.empty((3, k * h * w))
+        for ch in range(3):
+            np.take(table[ch], which, out=img[ch], mode="clip")  # (every index is in range)
+        out["normals"] = np.moveaxis(img.reshape(3, k, h, w), 0, -1)
     return {st: out[st] for st in styles}
+
+
+def render_layouts(UV: np.ndarray, F: np.ndarray, resolution: int, styles=STYLES, *,
+                   V: np.ndarray | None = None, origin: np.ndarray, scale: float,
+                   colours: np.ndarray | None = None) -> dict:
+    """Several styles of a stack of layouts ``UV (k, n, 2)`` of the same faces, rasterised once.
+
+    Returns ``{style: (k, r, r[, 3])}``, each image exactly what :func:`render_uv` draws for that
+    layout and style in the frame ``origin, scale``: the row spans of every triangle of every
+    layout are found once (:func:`layout_spans`; :func:`spans` treats each triangle on its own) and
+    drawn in each style (:func:`draw_spans`).
+    """
+    for st in styles:
+        if st not in STYLES:
+            raise ValueError(f"unknown render style {st!r}; choose from {STYLES}")
+    sp = layout_spans(UV, F, resolution, origin=origin, scale=scale)
+    return draw_spans(sp, len(UV), F, styles, window=(0, resolution, 0, resolution), V=V, colours=colours)
 
 
 def render_uv(UV: np.ndarray, F: np.ndarray, resolution: int, *, style: str = "silhouette",

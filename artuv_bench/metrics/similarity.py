@@ -9,8 +9,41 @@ from __future__ import annotations
 
 import numpy as np
 
+import os
+
 from ..geometry.align import align, box_angle, quarter_turn_nearest
-from ..geometry.render import frame, render_layouts
+from ..geometry.render import draw_spans, frame, layout_spans, render_layouts
+
+#: ``ARTUV_BENCH_NUMBA=0`` computes SSIM maps with scipy and numpy instead of the compiled kernel
+#: (same values; for checking the kernel, or where numba misbehaves)
+NUMBA_ENV = "ARTUV_BENCH_NUMBA"
+_kernel_cache: list = []
+
+
+def ssim_kernel():
+    """The compiled :func:`~artuv_bench.metrics.ssim_kernel.ssim_maps`, or ``None`` (numba missing or
+    unusable, or switched off by ``ARTUV_BENCH_NUMBA=0``): then scipy and numpy compute the same values."""
+    if os.environ.get(NUMBA_ENV, "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    if not _kernel_cache:
+        try:
+            from .ssim_kernel import ssim_maps
+        except Exception:  # ImportError, or numba failing to set itself up: the scipy path gives the same values
+            ssim_maps = None
+        _kernel_cache.append(ssim_maps)
+    return _kernel_cache[0]
+
+
+def ssim_maps(X: np.ndarray, Y: np.ndarray, win_size: int, data_range: float) -> np.ndarray:
+    """``np.stack([_ssim_map(x, y, win_size, data_range) for x, y in zip(X, Y)])`` for float64 stacks
+    ``X, Y (p, h, w)``: by the compiled kernel when there is one (:func:`ssim_kernel`), bit for bit."""
+    kernel = ssim_kernel()
+    if kernel is None or X.dtype != np.float64 or Y.dtype != np.float64 or min(X.shape[1:], default=0) < 1:
+        return np.stack([_ssim_map(np.ascontiguousarray(x), np.ascontiguousarray(y), win_size, data_range)
+                         for x, y in zip(X, Y)]) if len(X) else np.empty(X.shape)
+    S = np.empty(X.shape)
+    kernel(X, Y, int(win_size), (0.01 * data_range) ** 2, (0.03 * data_range) ** 2, S)
+    return S
 
 
 def _ssim_map(x: np.ndarray, y: np.ndarray, win_size: int, data_range: float, K1: float = 0.01,
@@ -104,8 +137,7 @@ def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float
         x0, x1 = max(cols[0] - pad - 1, 0), min(cols[-1] + pad + 2, W)
         if y1 - y0 < win_size or x1 - x0 < win_size:
             return reference()
-        box = _ssim_map(np.ascontiguousarray(im1[y0:y1, x0:x1]), np.ascontiguousarray(im2[y0:y1, x0:x1]),
-                        win_size, data_range)
+        box = ssim_maps(im1[None, y0:y1, x0:x1], im2[None, y0:y1, x0:x1], win_size, data_range)[0]
         S[y0:y1, x0:x1] = box
         S[y1:, x0:x1] = box[-1]
         S[y0:y1, x1:] = box[:, -1:]
@@ -142,17 +174,44 @@ def structural_similarities(pairs, *, data_range: float, win_size: int = 7) -> l
     x0, x1 = max(cols[0] - pad - 1, 0), min(cols[-1] + pad + 2, W)
     if y1 - y0 < win_size or x1 - x0 < win_size:
         return one_by_one()
+    boxes = ssim_maps(np.stack([a[y0:y1, x0:x1] for a, _ in pairs]), np.stack([b[y0:y1, x0:x1] for _, b in pairs]),
+                      win_size, data_range)
+    return _box_means(boxes, shape, (y0, y1, x0, x1), pad)
+
+
+def _box_means(boxes: np.ndarray, shape: tuple[int, int], window: tuple[int, int, int, int], pad: int) -> list:
+    """The mean SSIM of each full map rebuilt from its box (see :func:`structural_similarity`), as
+    scikit-image averages it: the same array, the same crop, the same sum."""
+    H, W = shape
+    y0, y1, x0, x1 = window
     out = []
     S = np.ones(shape)
-    for a, b in pairs:
-        box = _ssim_map(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]),
-                        win_size, data_range)
+    for box in boxes:
         S[y0:y1, x0:x1] = box
         S[y1:, x0:x1] = box[-1]
         S[y0:y1, x1:] = box[:, -1:]
         S[y1:, x1:] = box[-1, -1]
         out.append(S[pad:H - pad, pad:W - pad].mean(dtype=np.float64))  # (the ones outside the box stay)
     return out
+
+
+#: the SSIM window (scikit-image's default), in pixels
+_WIN = 7
+
+
+def _span_window(layout_span, resolution: int, win_size: int) -> tuple[int, int, int, int] | None:
+    """:func:`structural_similarities`' box for images drawn from these spans: every covered pixel of
+    every layout, grown by ``win_size // 2 + 1`` and clipped to the image; ``None`` when nothing is
+    covered or the box is narrower than the window (then the full images are scored)."""
+    _layout, _face, row, c0, c1 = layout_span
+    if not len(row):
+        return None
+    pad = (win_size - 1) // 2
+    y0, y1 = max(int(row.min()) - pad - 1, 0), min(int(row.max()) + pad + 2, resolution)
+    x0, x1 = max(int(c0.min()) - pad - 1, 0), min(int(c1.max()) + pad + 2, resolution)
+    if y1 - y0 < win_size or x1 - x0 < win_size or resolution < win_size:
+        return None
+    return y0, y1, x0, x1
 
 
 ALIGNMENTS = ("none", "box", "translate_scale", "quarter", "axis", "rotate", "affine")
@@ -269,13 +328,23 @@ def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: n
     else:
         origin, scale = frame(source, target, resolution=resolution, margin_px=margin_px)
     styles = ("silhouette", "normals") if style == "both" else (style,)
-    images = render_layouts(np.stack([target, source]), F, resolution, styles, V=V, origin=origin, scale=scale,
-                            colours=colours)
-    pairs = []
-    for st in styles:
-        a, b = images[st]
-        pairs += [(a, b)] if a.ndim == 2 else [(a[..., ch], b[..., ch]) for ch in range(a.shape[-1])]
-    means = iter(structural_similarities(pairs, data_range=1.0))
+    UV = np.stack([target, source])
+    sp = layout_spans(UV, F, resolution, origin=origin, scale=scale)
+    window = _span_window(sp, resolution, _WIN)
+    if window is None:  # nothing drawn, or no room for the box: the full images, scored one by one
+        images = render_layouts(UV, F, resolution, styles, V=V, origin=origin, scale=scale, colours=colours)
+        pairs = []
+        for st in styles:
+            a, b = images[st]
+            pairs += [(a, b)] if a.ndim == 2 else [(a[..., ch], b[..., ch]) for ch in range(a.shape[-1])]
+        means = iter(structural_similarities(pairs, data_range=1.0, win_size=_WIN))
+    else:  # only the box around the drawn pixels is drawn and filtered (structural_similarities' box)
+        images = draw_spans(sp, 2, F, styles, window=window, V=V, colours=colours)
+        boxes = []
+        for st in styles:  # (layouts, h, w) or (layouts, h, w, 3), the channels apart in memory: no copies
+            planes = images[st][None] if images[st].ndim == 3 else np.moveaxis(images[st], -1, 0)  # (ch, 2, h, w)
+            boxes += list(ssim_maps(planes[:, 0], planes[:, 1], _WIN, 1.0))
+        means = iter(_box_means(boxes, (resolution, resolution), window, (_WIN - 1) // 2))
     values = []
     for st in styles:
         if images[st].ndim == 3:
