@@ -152,7 +152,7 @@ def draw_spans(layout_span, k: int, F: np.ndarray, styles=STYLES, *, window: tup
     h, w = y1 - y0, x1 - x0
     row, c0, c1 = row - y0, c0 - x0, c1 - x0
     out = {}
-    if "silhouette" in styles:
+    if "silhouette" in styles and "normals" not in styles:
         out["silhouette"] = _silhouette_of_spans(layout, row, c0, c1, (k, h, w))
     if "normals" in styles:
         if colours is None:
@@ -173,6 +173,8 @@ def draw_spans(layout_span, k: int, F: np.ndarray, styles=STYLES, *, window: tup
         for ch in range(3):
             np.take(table[ch], which, out=img[ch], mode="clip")  # (every index is in range)
         out["normals"] = np.moveaxis(img.reshape(3, k, h, w), 0, -1)
+        if "silhouette" in styles:  # the covered pixels are those with a face
+            out["silhouette"] = (which != 0).astype(np.float64).reshape(k, h, w)
     return {st: out[st] for st in styles}
 
 
