@@ -34,7 +34,7 @@ def _check(out: Mesh, mesh: Mesh):
 
 
 def test_uvatlas_unwraps_a_cylinder_and_a_non_manifold_book():
-    pytest.importorskip("open3d")
+    pytest.importorskip("open3d", exc_type=ImportError)  # also when a system library it needs is missing (libusb)
     from artuv_bench.methods import get_method
     from artuv_bench.metrics import compute_metrics
 
