@@ -182,3 +182,42 @@ def test_blender_couples_the_charts_of_one_call(data):
     res, _ = unwrap_charts([(isl.V, isl.F), quad], 10)
     one = unwrap_chart(isl.V, isl.F, "blender", 10)
     assert abs(res[0].energy - one.energy) > 1e-4 * one.energy
+
+
+def test_shard_frames_are_each_charts_own_and_give_the_same_energy_bits():
+    """The shard's 3D frames in one call, cut per chart: each chart's triangle_frames bit for bit (a
+    chart whose corners cannot be gathered gets None), and sd_energy with them is sd_energy without,
+    which is the energy from triangle_areas_3d's areas."""
+    from artuv_bench.curate.unwrap import shard_frames
+    from artuv_bench.geometry import triangle_areas_3d
+    from artuv_bench.metrics.jacobian import face_jacobians, singular_values, triangle_frames
+    from artuv_bench.solvers import sd_energy
+
+    rng = np.random.default_rng(5)
+    charts = []
+    for k in range(12):
+        n = int(rng.integers(3, 30))
+        V = rng.normal(0, 10.0 ** rng.integers(-3, 3), (n, 3))
+        F = rng.integers(0, n, (int(rng.integers(1, 40)), 3))
+        if k == 3:
+            F[0] = [0, 0, 1]  # a degenerate face
+        charts.append((V, F))
+    charts.insert(5, (np.zeros((2, 3)), np.array([[0, 1, 7]])))  # an index out of range
+    got = shard_frames(charts)
+    assert got[5] is None
+    for (V, F), fr in zip(charts, got):
+        if fr is None:
+            continue
+        want = triangle_frames(V[F])
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(fr, want))
+        uv = rng.normal(0, 1, (len(V), 2))
+        J, valid = face_jacobians(V[F], uv[F])
+        s1, s2, _ = singular_values(J)
+        a = triangle_areas_3d(V, F)[valid]
+        s1, s2 = s1[valid], s2[valid]
+        old = (float("nan") if not len(a) or a.sum() <= 0 else float("inf") if (s2 <= 0).any() else
+               2.0 * np.sqrt(float((a * (s1 ** 2 + s2 ** 2)).sum()) * float((a * (s1 ** -2.0 + s2 ** -2.0)).sum()))
+               / float(a.sum()))
+        for e in (sd_energy(V, F, uv, fr), sd_energy(V, F, uv)):
+            assert np.float64(e).tobytes() == np.float64(old).tobytes()
+    assert shard_frames([]) == []

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pyarrow as pa
 
 from ..solvers import NotConverged, UnwrapError, unwrap_chart, unwrap_charts
@@ -52,11 +53,12 @@ class Unwrap(Stage):
         if c.get("batch") and c["backend"] == "blender" and records:
             return self._batched(records, c)
         rows, timings = [], []
-        for r in records:
-            V, F, _ = island_arrays(r)
+        charts = [island_arrays(r)[:2] for r in records]
+        for r, (V, F), frames in zip(records, charts, shard_frames(charts)):
             t0 = time.perf_counter()
             try:
-                res = unwrap_chart(V, F, c["backend"], c["iterations"], c["tolerance"], c["first_round"])
+                res = unwrap_chart(V, F, c["backend"], c["iterations"], c["tolerance"], c["first_round"],
+                                   frames=frames)
             except Exception as exc:  # an UnwrapError, or a solver crash that must not stop the shard
                 res = exc
             row, call = _row(r, c["backend"], res)
@@ -83,6 +85,29 @@ class Unwrap(Stage):
         batches = [{"call": i, "iterations": b.iterations, "islands": b.charts, "faces": b.faces,
                     "call_seconds": b.call_seconds, "seconds": b.seconds} for i, b in enumerate(calls)]
         return StageResult(rows, timings, extra={"unwrap/_batches": (BATCH_SCHEMA, batches)})
+
+
+def shard_frames(charts: list) -> list:
+    """:func:`~artuv_bench.metrics.jacobian.triangle_frames` of every chart ``(V, F)``, computed in one
+    call over the shard's faces and cut per chart (``None`` for a chart whose corners cannot be
+    gathered: its unwrap then fails as it would have).  Every value is per face, so each chart's
+    are the bits of its own call; the energy of each round reuses them."""
+    from ..metrics.jacobian import triangle_frames
+
+    X, at = [], []
+    for V, F in charts:
+        try:
+            x = np.asarray(V, dtype=np.float64)[np.asarray(F)]
+        except (IndexError, TypeError, ValueError):
+            x = None
+        at.append(x is not None and x.ndim == 3 and x.shape[1:] == (3, 3))
+        if at[-1]:
+            X.append(x)
+    if not X:
+        return [None] * len(charts)
+    cut = np.cumsum([len(x) for x in X])[:-1]
+    parts = zip(*(np.split(f, cut) for f in triangle_frames(np.concatenate(X))))
+    return [next(parts) if ok else None for ok in at]
 
 
 def _row(r: dict, backend: str, res) -> tuple[dict, float | None]:

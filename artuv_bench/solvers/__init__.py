@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UnwrapError
-from ..geometry import UV_COLLAPSED_EXTENT, signed_areas_2d, triangle_areas_3d
+from ..geometry import UV_COLLAPSED_EXTENT, signed_areas_2d
 
 
 
@@ -53,19 +53,23 @@ class NotConverged(UnwrapError):
 BACKENDS = ("blender", "slim")
 
 
-def sd_energy(V: np.ndarray, F: np.ndarray, uv: np.ndarray) -> float:
+def sd_energy(V: np.ndarray, F: np.ndarray, uv: np.ndarray, frames: tuple | None = None) -> float:
     """Area-weighted symmetric Dirichlet energy at the best global UV scale (>= 4; 4 = isometric).
 
     With ``A = sum_f a_f (s1^2 + s2^2)`` and ``B = sum_f a_f (s1^-2 + s2^-2)`` (``a_f`` the 3D
     area, ``s`` the singular values of the face Jacobian), scaling the UV by ``t`` gives
     ``(t^2 A + B / t^2) / sum a_f``, smallest at ``t^4 = B / A``: ``2 sqrt(A B) / sum a_f``.
     A UV-degenerate face (``s2 = 0``) makes it infinite; 3D-degenerate faces do not count.
+    ``frames``: :func:`~artuv_bench.metrics.jacobian.triangle_frames` of ``V[F]`` (the 3D half, the
+    same for every layout of the chart), when the caller has it; the value is the same bits.
     """
-    from ..metrics.jacobian import face_jacobians, singular_values
+    from ..metrics.jacobian import face_jacobians, singular_values, triangle_frames
 
-    J, valid = face_jacobians(V[F], uv[F])
+    if frames is None:
+        frames = triangle_frames(V[F])
+    J, valid = face_jacobians(None, uv[F], frames)
     s1, s2, _ = singular_values(J)
-    a = triangle_areas_3d(V, F)[valid]
+    a = (0.5 * frames[3])[valid]  # triangle_areas_3d(V, F): half the same cross product's norm
     s1, s2 = s1[valid], s2[valid]
     if not len(a) or a.sum() <= 0:
         return float("nan")
@@ -109,10 +113,16 @@ def relative_change(before: float, after: float) -> float:
 
 
 def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterations: int = 10,
-                 tolerance: float = 0.0, first_round: int = 10) -> ChartUV:
-    """Parameterize one disk-topology chart ``V (n,3)``, ``F (m,3)`` (module docstring: convergence)."""
+                 tolerance: float = 0.0, first_round: int = 10, frames: tuple | None = None) -> ChartUV:
+    """Parameterize one disk-topology chart ``V (n,3)``, ``F (m,3)`` (module docstring: convergence).
+
+    ``frames``: :func:`~artuv_bench.metrics.jacobian.triangle_frames` of ``V[F]`` when the caller has
+    it (the curation computes a shard's in one call); each round's energy reuses it."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown unwrap backend {backend!r}; choose from {BACKENDS}")
+    if frames is None:
+        from ..metrics.jacobian import triangle_frames
+        frames = triangle_frames(V[F])
     plan = schedule(iterations, tolerance, first_round)
     if backend == "blender":  # lazily, round by round: a converged chart stops the solves
         from .blender import minimum_stretch
@@ -124,7 +134,7 @@ def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterati
     for k, (uv, s) in rounds:
         secs += s
         uv = check_uv(uv, F, backend)
-        energy = sd_energy(V, F, uv)
+        energy = sd_energy(V, F, uv, frames)
         change = relative_change(history[-1][1], energy) if history else float("nan")
         history.append((k, energy))
         res = ChartUV(uv, secs, k, energy, change, bool(tolerance > 0 and change <= tolerance), list(history))
