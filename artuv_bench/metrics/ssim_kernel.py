@@ -73,14 +73,24 @@ def _filter_axis1(img, out, size):
     """``uniform_filter1d(img, size, axis=1, mode="reflect")`` into ``out``."""
     h, w = img.shape
     s1 = size // 2
+    lo = min(s1 + 1, w)                  # from here on j - 1 - s1 >= 0
+    hi = max(w - (size - 1 - s1), lo)     # up to here j + size - 1 - s1 < w
     for i in range(h):
+        row = img[i]
+        o = out[i]
         tmp = 0.0
         for ll in range(size):
-            tmp += img[i, _reflect(ll - s1, w)]
-        out[i, 0] = tmp / size
-        for j in range(1, w):
-            tmp += img[i, _reflect(j + size - 1 - s1, w)] - img[i, _reflect(j - 1 - s1, w)]
-            out[i, j] = tmp / size
+            tmp += row[_reflect(ll - s1, w)]
+        o[0] = tmp / size
+        for j in range(1, lo):            # the left edge: reflected on the left
+            tmp += row[_reflect(j + size - 1 - s1, w)] - row[_reflect(j - 1 - s1, w)]
+            o[j] = tmp / size
+        for j in range(lo, hi):           # inside: no reflection (the same additions, in the same order)
+            tmp += row[j + size - 1 - s1] - row[j - 1 - s1]
+            o[j] = tmp / size
+        for j in range(max(hi, 1), w):    # the right edge
+            tmp += row[_reflect(j + size - 1 - s1, w)] - row[_reflect(j - 1 - s1, w)]
+            o[j] = tmp / size
 
 
 _filter_axis1 = _jit(_filter_axis1)
@@ -93,6 +103,22 @@ def _uniform(img, out, size, half, tmp):
 
 
 _uniform = _jit(_uniform)
+
+
+def _squares(x, prod):
+    """``prod = x * x``; whether it differs from ``x`` anywhere."""
+    h, w = x.shape
+    differs = False
+    for i in range(h):
+        for j in range(w):
+            v = x[i, j] * x[i, j]
+            prod[i, j] = v
+            if v != x[i, j]:
+                differs = True
+    return differs
+
+
+_squares = _jit(_squares)
 
 
 def ssim_maps(X, Y, size, C1, C2, S):
@@ -115,14 +141,15 @@ def ssim_maps(X, Y, size, C1, C2, S):
         y = Y[k]
         _uniform(x, ux, size, half, tmp)
         _uniform(y, uy, size, half, tmp)
-        for i in range(h):
-            for j in range(w):
-                prod[i, j] = x[i, j] * x[i, j]
-        _uniform(prod, uxx, size, half, tmp)
-        for i in range(h):
-            for j in range(w):
-                prod[i, j] = y[i, j] * y[i, j]
-        _uniform(prod, uyy, size, half, tmp)
+        # filter(x * x) is filter(x) where x * x == x (a 0/1 silhouette): the same input, the same output
+        if _squares(x, prod):
+            _uniform(prod, uxx, size, half, tmp)
+        else:
+            uxx[:, :] = ux
+        if _squares(y, prod):
+            _uniform(prod, uyy, size, half, tmp)
+        else:
+            uyy[:, :] = uy
         for i in range(h):
             for j in range(w):
                 prod[i, j] = x[i, j] * y[i, j]
