@@ -218,9 +218,12 @@ def _layouts_with_overlaps(rng, k):
     return V, F, UV
 
 
-def test_render_layouts_draws_each_style_as_render_uv_does():
+@pytest.mark.parametrize("numba", ["1", "0"])
+def test_render_layouts_draws_each_style_as_render_uv_does(numba, monkeypatch):
     """One rasterisation, every style: each image equal to render_uv's of that layout and style
-    (overlapping faces too: where they overlap, the later face shows, as render_uv writes them)."""
+    (overlapping faces too: where they overlap, the later face shows, as render_uv writes them);
+    drawn by the compiled kernel and by numpy (``ARTUV_BENCH_NUMBA=0``)."""
+    monkeypatch.setenv("ARTUV_BENCH_NUMBA", numba)
     from artuv_bench.geometry.render import render_layouts
     rng = np.random.default_rng(11)
     overlapped = 0
@@ -367,8 +370,10 @@ def test_ssim_kernel_can_be_switched_off(monkeypatch):
     assert ssim_kernel() is None
 
 
-def test_draw_spans_in_a_window_is_the_crop_of_the_full_render():
+@pytest.mark.parametrize("numba", ["1", "0"])
+def test_draw_spans_in_a_window_is_the_crop_of_the_full_render(numba, monkeypatch):
     """Any window holding every span (not square, not at the origin) draws what the full render has there."""
+    monkeypatch.setenv("ARTUV_BENCH_NUMBA", numba)
     from artuv_bench.geometry.render import draw_spans, layout_spans, render_layouts
     rng = np.random.default_rng(29)
     for k in range(60):

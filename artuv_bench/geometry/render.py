@@ -4,6 +4,10 @@ from __future__ import annotations
 import numpy as np
 
 from . import RASTER_EPS, face_normals
+from .jit import kernel
+
+#: the compiled span drawing (:mod:`.raster_kernel`; the numpy path without it)
+_KERNELS = "artuv_bench.geometry.raster_kernel"
 
 STYLES = ("silhouette", "normals")
 
@@ -159,19 +163,24 @@ def draw_spans(layout_span, k: int, F: np.ndarray, styles=STYLES, *, window: tup
             if V is None:
                 raise ValueError("style 'normals' needs the 3D vertices V")
             colours = face_normals(V, F) * 0.5 + 0.5
-        # every covered pixel, as an index into the k flattened images, in the spans' order (faces
-        # ascending within each layout, as render_uv writes them: where faces overlap the last one shows)
-        n = c1 - c0 + 1
-        rep = np.repeat(np.arange(len(face)), n)
-        start = (layout * h + row) * w + c0
-        pixel = start[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
-        which = np.zeros(k * h * w, dtype=np.int64)  # 0: background, else the face + 1
-        which[pixel] = (face + 1)[rep]
         table = np.zeros((3, len(F) + 1))
         table[:, 1:] = np.asarray(colours, dtype=np.float64).T
+        which = np.zeros(k * h * w, dtype=np.int64)  # 0: background, else the face + 1
         img = np.empty((3, k * h * w))
-        for ch in range(3):
-            np.take(table[ch], which, out=img[ch], mode="clip")  # (every index is in range)
+        fill, gather = kernel(_KERNELS, "fill_faces"), kernel(_KERNELS, "gather_rows")
+        if fill is not None and gather is not None:
+            fill(layout, face, row, c0, c1, h, w, which)
+            gather(table, which, img)
+        else:
+            # every covered pixel, as an index into the k flattened images, in the spans' order (faces
+            # ascending within each layout, as render_uv writes them: where faces overlap the last one shows)
+            n = c1 - c0 + 1
+            rep = np.repeat(np.arange(len(face)), n)
+            start = (layout * h + row) * w + c0
+            pixel = start[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(n) - n, n)
+            which[pixel] = (face + 1)[rep]
+            for ch in range(3):
+                np.take(table[ch], which, out=img[ch], mode="clip")  # (every index is in range)
         out["normals"] = np.moveaxis(img.reshape(3, k, h, w), 0, -1)
         if "silhouette" in styles:  # the covered pixels are those with a face
             out["silhouette"] = (which != 0).astype(np.float64).reshape(k, h, w)

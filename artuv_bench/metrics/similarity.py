@@ -9,29 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-import os
-
 from ..geometry.align import align, box_angle, quarter_turn_nearest
+from ..geometry.jit import kernel
 from ..geometry.render import draw_spans, frame, layout_spans, render_layouts
-
-#: ``ARTUV_BENCH_NUMBA=0`` computes SSIM maps with scipy and numpy instead of the compiled kernel
-#: (same values; for checking the kernel, or where numba misbehaves)
-NUMBA_ENV = "ARTUV_BENCH_NUMBA"
-_kernel_cache: list = []
-
 
 def ssim_kernel():
     """The compiled :func:`~artuv_bench.metrics.ssim_kernel.ssim_maps`, or ``None`` (numba missing or
-    unusable, or switched off by ``ARTUV_BENCH_NUMBA=0``): then scipy and numpy compute the same values."""
-    if os.environ.get(NUMBA_ENV, "1").strip().lower() in ("0", "false", "no", "off"):
-        return None
-    if not _kernel_cache:
-        try:
-            from .ssim_kernel import ssim_maps
-        except Exception:  # ImportError, or numba failing to set itself up: the scipy path gives the same values
-            ssim_maps = None
-        _kernel_cache.append(ssim_maps)
-    return _kernel_cache[0]
+    unusable, or switched off by ``ARTUV_BENCH_NUMBA=0``: :mod:`artuv_bench.geometry.jit`): then
+    scipy and numpy compute the same values."""
+    return kernel("artuv_bench.metrics.ssim_kernel", "ssim_maps")
 
 
 def ssim_maps(X: np.ndarray, Y: np.ndarray, win_size: int, data_range: float) -> np.ndarray:

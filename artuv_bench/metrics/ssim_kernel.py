@@ -23,15 +23,8 @@ scipy and numpy spend their time on for images of this size (a few hundred pixel
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-
-def _jit(fn):
-    """``njit`` with the compiled code cached on disk, or without the cache where none can be written."""
-    try:
-        return njit(cache=True)(fn)
-    except RuntimeError:  # numba: "cannot cache function ...: no locator available" (read-only install)
-        return njit(fn)
+from ..geometry.jit import jit as _jit
 
 
 def _reflect(r: int, n: int) -> int:
