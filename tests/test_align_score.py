@@ -389,3 +389,31 @@ def test_draw_spans_in_a_window_is_the_crop_of_the_full_render(numba, monkeypatc
         got = draw_spans(sp, len(UV), F, window=(y0, y1, x0, x1), V=V)
         for style in full:
             assert np.array_equal(got[style], full[style][:, y0:y1, x0:x1]), (k, style)
+
+
+def test_compiled_spans_are_numpys_bit_for_bit(monkeypatch):
+    """The compiled row spans against numpy's on random triangles at every scale: degenerate ones,
+    corners on pixel centres, vertical edges, NaN corners, triangles outside the image."""
+    pytest.importorskip("numba")
+    from artuv_bench.geometry import render
+    rng = np.random.default_rng(31)
+    kept = 0
+    for t in range(600):
+        m, r = int(rng.integers(0, 40)), int(rng.integers(1, 64))
+        px = rng.normal(r / 2, r * rng.choice([0.05, 0.3, 1.0, 3.0]), (m, 3, 2))
+        if t % 7 == 0 and m:
+            px[0, 1] = px[0, 0]
+        if t % 11 == 0 and m:
+            px[-1, :, 1] = np.round(px[-1, :, 1]) + 0.5
+        if t % 13 == 0 and m > 2:
+            px[1, 2] = np.nan
+        if t % 17 == 0 and m > 3:
+            px[2, :, 0] = px[2, 0, 0]
+        monkeypatch.setenv("ARTUV_BENCH_NUMBA", "1")
+        with np.errstate(invalid="ignore"):
+            got = render.spans(px, r)
+            monkeypatch.setenv("ARTUV_BENCH_NUMBA", "0")
+            want = render.spans(px, r)
+        assert all(a.dtype == b.dtype and np.array_equal(a, b) for a, b in zip(got, want)), t
+        kept += len(got[0])
+    assert kept > 10000

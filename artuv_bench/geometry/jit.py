@@ -18,14 +18,16 @@ def enabled() -> bool:
     return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
 
 
-def jit(fn):
-    """``numba.njit`` (no fast-math: no reassociation, no fused multiply-add) with the compiled code
-    cached on disk, or without the cache where none can be written."""
+def jit(fn=None, **options):
+    """``numba.njit(**options)`` (no fast-math: no reassociation, no fused multiply-add) with the compiled
+    code cached on disk, or without the cache where none can be written."""
+    if fn is None:
+        return lambda f: jit(f, **options)
     from numba import njit
     try:
-        return njit(cache=True)(fn)
+        return njit(cache=True, **options)(fn)
     except RuntimeError:  # numba: "cannot cache function ...: no locator available" (read-only install)
-        return njit(fn)
+        return njit(**options)(fn)
 
 
 def kernel(module: str, name: str):

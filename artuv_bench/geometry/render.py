@@ -48,6 +48,13 @@ def spans(px: np.ndarray, resolution: int, eps: float = RASTER_EPS):
     y0 = np.clip(np.ceil(px[..., 1].min(axis=1) - 0.5 - eps), 0, resolution).astype(np.int64)
     y1 = np.clip(np.floor(px[..., 1].max(axis=1) - 0.5 + eps), -1, resolution - 1).astype(np.int64)
     h = np.maximum(y1 - y0 + 1, 0)
+    rows = kernel(_KERNELS, "span_rows")
+    if rows is not None:
+        n = int(h.sum())
+        face, row, c0, c1 = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n)
+        k = rows(y0, h, np.ascontiguousarray(A), np.ascontiguousarray(B), np.ascontiguousarray(C), float(eps),
+                 int(resolution), face, row, c0, c1)
+        return live[face[:k]], row[:k], c0[:k].astype(np.int64), c1[:k].astype(np.int64)
     face = np.repeat(np.arange(len(px)), h)
     row = y0[face] + np.arange(len(face)) - np.repeat(np.cumsum(h) - h, h)
     y = row + 0.5
