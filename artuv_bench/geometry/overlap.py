@@ -50,33 +50,52 @@ def _sat_data(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     the triangle's own projection range on them ``lo0..2, hi0..2``, and its size
     (largest box side)."""
     m = len(X)
-    D = np.empty((m, 19))
-    D[:, 0:6:2], D[:, 1:6:2] = X, Y
+    D = np.empty((19, m))  # built as columns (what the tests read); returned as its (m, 19) transpose
+    D[0:6:2], D[1:6:2] = X.T, Y.T
     for e in range(3):
         f = (e + 1) % 3
         nx, ny = -(Y[:, f] - Y[:, e]), X[:, f] - X[:, e]
         ln = np.maximum(np.sqrt(nx * nx + ny * ny), 1e-300)
         nx, ny = nx / ln, ny / ln
-        D[:, 6 + 2 * e], D[:, 7 + 2 * e] = nx, ny
+        D[6 + 2 * e], D[7 + 2 * e] = nx, ny
         q0, q1, q2 = (X[:, v] * nx + Y[:, v] * ny for v in range(3))
-        D[:, 12 + e] = np.minimum(np.minimum(q0, q1), q2)
-        D[:, 15 + e] = np.maximum(np.maximum(q0, q1), q2)
+        D[12 + e] = np.minimum(np.minimum(q0, q1), q2)
+        D[15 + e] = np.maximum(np.maximum(q0, q1), q2)
     ext_x = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2]) - np.minimum(np.minimum(X[:, 0], X[:, 1]), X[:, 2])
     ext_y = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2]) - np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
-    D[:, 18] = np.maximum(ext_x, ext_y)
-    return D
+    D[18] = np.maximum(ext_x, ext_y)
+    return D.T
 
 
 def _sat_separated(DA: np.ndarray, DB: np.ndarray, rel_tol: float) -> np.ndarray:
     """``(k,) bool`` from the ``_sat_data`` rows of the two triangles of each pair."""
-    tol = rel_tol * np.maximum(DA[:, 18], DB[:, 18])
-    sep = np.zeros(len(DA), dtype=bool)
-    for S, O in ((DA, DB), (DB, DA)):  # O projected on S's normals
+    k = np.arange(len(DA))
+    return _sat_separated_at(np.ascontiguousarray(DA.T), k, np.ascontiguousarray(DB.T), k, rel_tol)
+
+
+def _sat_separated_at(DA: np.ndarray, ia: np.ndarray, DB: np.ndarray, ib: np.ndarray, rel_tol: float) -> np.ndarray:
+    """``(k,) bool``: :func:`_sat_separated` of the rows ``ia`` of ``DA`` and ``ib`` of ``DB``, both given as
+    columns (``(19, n)``, the transpose of :func:`_sat_data`'s).
+
+    The pairs are separated when any of the twelve tests (six edge normals, two sides) says so; each
+    test is made only on the pairs no earlier test separated, with the same arithmetic for each pair
+    as when every test is made on every pair, so the answer is the same.
+    """
+    tol = rel_tol * np.maximum(DA[18][ia], DB[18][ib])
+    sep = np.zeros(len(ia), dtype=bool)
+    left = np.arange(len(ia))  # the pairs not separated yet
+    for S, iS, O, iO in ((DA, ia, DB, ib), (DB, ib, DA, ia)):  # O projected on S's normals
         for e in range(3):
-            nx, ny = S[:, 6 + 2 * e], S[:, 7 + 2 * e]
-            q0, q1, q2 = (O[:, 2 * v] * nx + O[:, 2 * v + 1] * ny for v in range(3))
-            sep |= S[:, 15 + e] <= np.minimum(np.minimum(q0, q1), q2) + tol
-            sep |= np.maximum(np.maximum(q0, q1), q2) <= S[:, 12 + e] + tol
+            if not len(left):
+                return sep
+            s, o = iS[left], iO[left]
+            nx, ny = S[6 + 2 * e][s], S[7 + 2 * e][s]
+            q0, q1, q2 = (O[2 * v][o] * nx + O[2 * v + 1][o] * ny for v in range(3))
+            t = tol[left]
+            hit = S[15 + e][s] <= np.minimum(np.minimum(q0, q1), q2) + t
+            hit |= np.maximum(np.maximum(q0, q1), q2) <= S[12 + e][s] + t
+            sep[left[hit]] = True
+            left = left[~hit]
     return sep
 
 
@@ -247,6 +266,28 @@ def _corner_classes(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return cls, order[new]
 
 
+def _all_distinct(X: np.ndarray, Y: np.ndarray) -> bool:
+    """Whether no two triangles of ``X, Y (m, 3)`` have bitwise-equal corners (in ``F``'s order), from a
+    hash of the corner bits: distinct hashes are distinct corners; any equal hashes answer False (then
+    :func:`_corner_classes` decides)."""
+    C = np.ascontiguousarray(np.concatenate([X, Y], axis=1)).view(np.uint64)
+    h = C[:, 0].copy()
+    for k in range(1, C.shape[1]):
+        h ^= h >> np.uint64(29)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h += C[:, k]
+    h ^= h >> np.uint64(31)
+    h.sort()
+    return not (h[1:] == h[:-1]).any()
+
+
+def _classes(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """:func:`_corner_classes`, or ``(None, None)`` when every triangle is its own class (nothing to share)."""
+    if _all_distinct(X, Y):
+        return None, None
+    return _corner_classes(X, Y)
+
+
 def _class_pairs(cls: np.ndarray, n_cls: int, a: np.ndarray, b: np.ndarray):
     """The distinct ordered class pairs of the triangle pairs ``a, b``: ``(ca, cb, inverse)``."""
     key = cls[a]
@@ -389,7 +430,7 @@ class _Triangles:
         self.y0 = np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
         self.y1 = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2])
         self.cols = tuple(np.ascontiguousarray(FL[:, k]) for k in range(3))
-        self.D = None  # separating-axis data of all triangles, made once many pairs need it
+        self.D = None  # separating-axis data of all triangles (as columns), made once many pairs need it
 
     @property
     def boxes(self):
@@ -398,11 +439,10 @@ class _Triangles:
     def separated(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         X, Y = self.X, self.Y
         if self.D is None and 4 * len(a) < len(X):
-            DA, DB = _sat_data(X[a], Y[a]), _sat_data(X[b], Y[b])
-        else:
-            self.D = _sat_data(X, Y) if self.D is None else self.D
-            DA, DB = self.D[a], self.D[b]
-        return _sat_separated(DA, DB, SAT_REL_TOL)
+            return _sat_separated(_sat_data(X[a], Y[a]), _sat_data(X[b], Y[b]), SAT_REL_TOL)
+        if self.D is None:
+            self.D = _sat_data(X, Y).T
+        return _sat_separated_at(self.D, a, self.D, b, SAT_REL_TOL)
 
     def measure(self, batches, rel_tol: float, g=None, nd=None, shared=None, cls=None, rep=None,
                 checked: bool = False):
@@ -491,7 +531,7 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_RE
     shared = None if g is None else _shared_vertex(T.FL, g)
     cls = rep = None
     if T.n > _SMALL:
-        cls, rep = _corner_classes(T.X, T.Y)
+        cls, rep = _classes(T.X, T.Y)
     stacked = rep is not None and len(rep) <= _STACKED * T.n
     if stacked:  # the separating-axis test is done on the classes, before the expansion to triangles
         batches = _stacked_pairs(*T.boxes, cls, rep, nd, T.separated)
@@ -512,7 +552,7 @@ def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,
     g = np.asarray(group)[T.live]
     cls = rep = None
     if T.n > _SMALL:
-        cls, rep = _corner_classes(T.X, T.Y)
+        cls, rep = _classes(T.X, T.Y)
     if T.n <= _SMALL:
         a, b = next(_small_pairs(*T.boxes))
         k = g[a] == g[b]
