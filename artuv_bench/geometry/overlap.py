@@ -35,6 +35,8 @@ _BATCH = 1 << 20
 _CELL_X, _CELL_Y = 16.0, 2.0
 #: at most this many grid entries per triangle on average (else the cells grow)
 _MAX_ENTRIES = 8
+#: the sweep's last entries (at most this many, or a 32nd of all) are paired with the rest of their cells in one go
+_SWEEP_TAIL = 512
 
 
 def triangle_polygons(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -112,16 +114,12 @@ def separated(A: np.ndarray, B: np.ndarray, rel_tol: float = SAT_REL_TOL) -> np.
 
 # ---------------------------------------------------------------- shared edges and vertices
 
-def _cross(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    return p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
-
-
-def _norm(p: np.ndarray) -> np.ndarray:
-    return np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1])
+#: per corner c of a triangle: the next and the previous corner
+_NEXT, _PREV = np.array([1, 2, 0], dtype=np.int64), np.array([2, 0, 1], dtype=np.int64)
 
 
 def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
-                       a: np.ndarray, b: np.ndarray) -> np.ndarray:
+                       a: np.ndarray, b: np.ndarray, XY: tuple | None = None) -> np.ndarray:
     """``(k,) bool``: pairs ``a, b`` of triangles ``FL = (F[:, 0], F[:, 1], F[:, 2])`` sharing a UV edge or vertex (by
     index) that do not overlap (beyond far less than the separating-axis tolerance).
 
@@ -129,8 +127,15 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
     A shared vertex ``p``: the two wedges at ``p`` are separated by the line of one
     of the four edges through ``p`` (convex wedges with a common apex and disjoint
     interiors always are).  Other pairs, and those not decided, give False.
-    ``sign``: the triangles' windings (+1 counter-clockwise, -1 clockwise).
+    ``sign``: the triangles' windings (+1 counter-clockwise, -1 clockwise).  ``XY``: the
+    triangles' corner coordinates ``(X.ravel(), Y.ravel())`` with ``X[t, c] = UV[FL[c][t], 0]``
+    (made from ``UV`` and ``FL`` when not given); a vertex's coordinates are read at its corner.
     """
+    if XY is None:
+        X = np.stack([UV[c, 0] for c in FL], axis=1).astype(np.float64, copy=False)
+        Y = np.stack([UV[c, 1] for c in FL], axis=1).astype(np.float64, copy=False)
+        XY = X.reshape(-1), Y.reshape(-1)
+    Xf, Yf = XY
     A0, A1, A2 = (c[a] for c in FL)
     B0, B1, B2 = (c[b] for c in FL)
     e00, e01, e02 = A0 == B0, A0 == B1, A0 == B2
@@ -144,35 +149,38 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
     e = np.flatnonzero(ns == 2)  # a shared edge u -> v (in A's order after A's third vertex)
     if len(e):
         m0, m1 = mA0[e], mA1[e]
-        a0, a1, a2 = A0[e], A1[e], A2[e]
-        u = np.where(~m0, a1, np.where(~m1, a2, a0))
-        v = np.where(~m0, a2, np.where(~m1, a0, a1))
-        w = np.where(~mB0[e], B0[e], np.where(~mB1[e], B1[e], B2[e]))  # B's third vertex
-        U = UV[u]
-        uv, uw = UV[v] - U, UV[w] - U
+        cu = np.where(~m0, 1, np.where(~m1, 2, 0))  # corners of A
+        ae, be = 3 * a[e], 3 * b[e]
+        iu, iv = ae + cu, ae + _NEXT[cu]
+        iw = be + np.where(~mB0[e], 0, np.where(~mB1[e], 1, 2))  # B's third vertex, a corner of B
+        Ux, Uy = Xf[iu], Yf[iu]
+        uvx, uvy = Xf[iv] - Ux, Yf[iv] - Uy
+        uwx, uwy = Xf[iw] - Ux, Yf[iw] - Uy
         # A's third vertex lies on the side sign(A) of u -> v: B's must be on the other
-        c = sign[a[e]] * _cross(uv, uw)
-        out[e] = c <= _TOPO_EPS * _norm(uv) * _norm(uw)
+        c = sign[a[e]] * (uvx * uwy - uvy * uwx)
+        out[e] = c <= _TOPO_EPS * np.sqrt(uvx * uvx + uvy * uvy) * np.sqrt(uwx * uwx + uwy * uwy)
 
     s = np.flatnonzero(ns == 1)  # one shared vertex p
     if len(s):
-        def wedge(M0, M1, C0, C1, C2, sg):
-            """The apex and the two other vertices, counter-clockwise around it."""
-            p = np.where(M0, C0, np.where(M1, C1, C2))
-            nxt = np.where(M0, C1, np.where(M1, C2, C0))
-            prv = np.where(M0, C2, np.where(M1, C0, C1))
+        def wedge(M0, M1, sg, base):
+            """The apex's corner and the two other corners, counter-clockwise around it."""
+            p = np.where(M0, 0, np.where(M1, 1, 2))
+            nxt, prv = _NEXT[p], _PREV[p]
             ccw = sg > 0
-            return p, np.where(ccw, nxt, prv), np.where(ccw, prv, nxt)
+            return base + p, base + np.where(ccw, nxt, prv), base + np.where(ccw, prv, nxt)
 
-        p, ia1, ia2 = wedge(mA0[s], mA1[s], A0[s], A1[s], A2[s], sign[a[s]])
-        _, ib1, ib2 = wedge(mB0[s], mB1[s], B0[s], B1[s], B2[s], sign[b[s]])
-        P = UV[p]
-        a1, a2, b1, b2 = UV[ia1] - P, UV[ia2] - P, UV[ib1] - P, UV[ib2] - P
-        la1, la2, lb1, lb2 = _norm(a1), _norm(a2), _norm(b1), _norm(b2)
-        c11, m11 = _cross(a1, b1), _TOPO_EPS * la1 * lb1
-        c12, m12 = _cross(a1, b2), _TOPO_EPS * la1 * lb2
-        c21, m21 = _cross(a2, b1), _TOPO_EPS * la2 * lb1
-        c22, m22 = _cross(a2, b2), _TOPO_EPS * la2 * lb2
+        sa, sb = a[s], b[s]
+        ip, ia1, ia2 = wedge(mA0[s], mA1[s], sign[sa], 3 * sa)
+        _, ib1, ib2 = wedge(mB0[s], mB1[s], sign[sb], 3 * sb)
+        Px, Py = Xf[ip], Yf[ip]
+        a1x, a1y, a2x, a2y = Xf[ia1] - Px, Yf[ia1] - Py, Xf[ia2] - Px, Yf[ia2] - Py
+        b1x, b1y, b2x, b2y = Xf[ib1] - Px, Yf[ib1] - Py, Xf[ib2] - Px, Yf[ib2] - Py
+        la1, la2 = np.sqrt(a1x * a1x + a1y * a1y), np.sqrt(a2x * a2x + a2y * a2y)
+        lb1, lb2 = np.sqrt(b1x * b1x + b1y * b1y), np.sqrt(b2x * b2x + b2y * b2y)
+        c11, m11 = a1x * b1y - a1y * b1x, _TOPO_EPS * la1 * lb1
+        c12, m12 = a1x * b2y - a1y * b2x, _TOPO_EPS * la1 * lb2
+        c21, m21 = a2x * b1y - a2y * b1x, _TOPO_EPS * la2 * lb1
+        c22, m22 = a2x * b2y - a2y * b2x, _TOPO_EPS * la2 * lb2
         out[s] = (((c11 <= m11) & (c12 <= m12))        # B right of the ray p -> a1, A left of it
                   | ((c21 >= -m21) & (c22 >= -m22))    # B left of p -> a2, A right of it
                   | ((c11 >= -m11) & (c21 >= -m21))    # A right of p -> b1, B left of it
@@ -229,8 +237,16 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, g
     bx0, bx1, by0, by1 = x0[tri], x1[tri], y0[tri], y1[tri]
     P = np.flatnonzero(follow > 0)
     buf_a, buf_b, size, d = [], [], 0, 1
+    few = max(_SWEEP_TAIL, E >> 5)
     while len(P):
         Q = P + d
+        if len(P) <= few:  # the sweep's tail: the few entries left against all the rest of their cells at once
+            rest = follow[P] - d + 1
+            n_rest = int(rest.sum())
+            if n_rest <= max(1 << 16, 4 * E):
+                P = np.repeat(P, rest)
+                Q = P + d + (np.arange(n_rest) - np.repeat(np.cumsum(rest) - rest, rest))
+                few = -1  # the last round
         # sweep: Q starts at or right of P (in x0 order), so x-overlap is x0[Q] < x1[P];
         # once that fails it fails for every later Q of the cell
         live = bx0[Q] < bx1[P]
@@ -244,6 +260,8 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, g
             if size >= _BATCH:
                 yield np.concatenate(buf_a), np.concatenate(buf_b)
                 buf_a, buf_b, size = [], [], 0
+        if few < 0:
+            break
         d += 1
         P = P[follow[P] >= d]
     if size:
@@ -429,7 +447,9 @@ class _Triangles:
         self.x1 = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2])
         self.y0 = np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
         self.y1 = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2])
-        self.cols = tuple(np.ascontiguousarray(FL[:, k]) for k in range(3))
+        small = FL.max(initial=0) < 2 ** 31  # the indices are only compared: int32 halves what is read
+        self.cols = tuple(np.ascontiguousarray(FL[:, k], dtype=np.int32 if small else np.int64) for k in range(3))
+        self.XY = X.reshape(-1), Y.reshape(-1)  # corner coordinates, for the shared-index test
         self.D = None  # separating-axis data of all triangles (as columns), made once many pairs need it
 
     @property
@@ -465,12 +485,12 @@ class _Triangles:
                 a, b = a[k], b[k]
             # most candidates only touch along an edge/vertex; pairs without a common index never do
             if shared is None:
-                k = ~_topology_disjoint(self.UV, self.cols, self.sign, a, b)
+                k = ~_topology_disjoint(self.UV, self.cols, self.sign, a, b, self.XY)
             else:
                 k = np.ones(len(a), dtype=bool)
                 t = np.flatnonzero(shared[a] & shared[b])
                 if len(t):
-                    k[t] = ~_topology_disjoint(self.UV, self.cols, self.sign, a[t], b[t])
+                    k[t] = ~_topology_disjoint(self.UV, self.cols, self.sign, a[t], b[t], self.XY)
             if not checked:
                 a, b = a[k], b[k]
                 if len(a) == 0:
