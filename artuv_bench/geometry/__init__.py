@@ -59,6 +59,17 @@ def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     key = V + 0.0  # turns -0.0 into 0.0 so the byte-wise unique agrees with ==
     if tol > 0:
         key = np.round(V / tol)
+    if key.ndim == 2 and len(key) and np.isfinite(key).all():
+        # np.unique(axis=0)'s answer from a lexicographic sort of the columns (stable, so each
+        # position's first vertex comes first): ids are the ranks of the sorted distinct rows
+        order = np.lexsort(key.T[::-1])
+        ks = key[order]
+        new = np.empty(len(ks), dtype=bool)
+        new[0] = True
+        new[1:] = (ks[1:] != ks[:-1]).any(axis=1)
+        inverse = np.empty(len(ks), dtype=np.int64)
+        inverse[order] = np.cumsum(new) - 1
+        return inverse, V[order[new]]
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     return inverse.reshape(-1).astype(np.int64), V[first]
 

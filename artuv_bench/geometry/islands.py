@@ -114,14 +114,25 @@ def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray, uv_tol: float = 0.0
     lo, hi = np.where(swap, b, a), np.where(swap, a, b)
     ulo, uhi = np.where(swap, ub, ua), np.where(swap, ua, ub)
     n = int(max(a.max(initial=0), b.max(initial=0))) + 1
-    _, edge3d = np.unique(lo * n + hi, return_inverse=True)
     k = int(uvid.max(initial=0)) + 1
-    E = int(edge3d.max(initial=0)) + 1
-    if E * k * k < 2 ** 62:  # one key (edge, low UV, high UV): the same dense ids as the two steps below
-        _, edgeuv = np.unique((edge3d * k + ulo) * k + uhi, return_inverse=True)
+    if m and n * n * k * k < 2 ** 62:
+        # one sort of the key (3D edge, low UV, high UV) gives both: the dense ids of a sorted key are
+        # its ranks, and the 3D edge's are the ranks of the key's leading part (what np.unique gives)
+        key = (lo * n + hi) * (k * k) + (ulo * k + uhi)
+        order = np.argsort(key)
+        ks = key[order]
+        edgeuv, edge3d = np.empty(3 * m, dtype=np.int64), np.empty(3 * m, dtype=np.int64)
+        edgeuv[order] = np.cumsum(np.r_[True, ks[1:] != ks[:-1]]) - 1
+        ks //= k * k
+        edge3d[order] = np.cumsum(np.r_[True, ks[1:] != ks[:-1]]) - 1
     else:
-        _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
-        _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
+        _, edge3d = np.unique(lo * n + hi, return_inverse=True)
+        E = int(edge3d.max(initial=0)) + 1
+        if E * k * k < 2 ** 62:  # one key (edge, low UV, high UV): the same dense ids as the two steps below
+            _, edgeuv = np.unique((edge3d * k + ulo) * k + uhi, return_inverse=True)
+        else:
+            _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
+            _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
     edgeuv = edgeuv.reshape(-1)
     nan = np.isnan(np.asarray(corner_uv, dtype=np.float64)).any(axis=2)
     if nan.any():  # a NaN agrees with nothing, itself included: its half-edges' UV keys are all distinct

@@ -116,17 +116,18 @@ def rectangularity(corner_uv: np.ndarray, labels: np.ndarray, rects: tuple | Non
 def boundary_edges(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
                    keys: tuple | None = None) -> tuple[np.ndarray, ...]:
     """The UV boundary half-edges of every chart, what :func:`boundary_axis_alignment` measures
-    whatever the reference directions: ``(chart (3m,) int64, boundary (3m,) bool, phi (3m,),
-    length (3m,))``, half-edge ``3 f + e`` being edge ``e`` of face ``f`` (``phi``: its UV
-    direction in radians).  Arguments as :func:`boundary_axis_alignment`'s.
+    whatever the reference directions: ``(chart (b,) int64, phi (b,), length (b,))`` of each
+    boundary half-edge in half-edge order (``3 f + e`` being edge ``e`` of face ``f``; ``phi``: its
+    UV direction in radians).  Arguments as :func:`boundary_axis_alignment`'s.
     """
     labels = np.asarray(labels, dtype=np.int64)
     ok = _finite(corner_uv)
     cuv = np.where(ok[:, None, None], corner_uv, 0.0)
     _, edgeuv = halfedge_keys(pos_id, cuv) if keys is None else keys
-    boundary = uv_boundary(edgeuv) & np.repeat(ok, 3)
-    d = (cuv[:, [1, 2, 0]] - cuv).reshape(-1, 2)
-    return np.repeat(labels, 3), boundary, np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
+    h = np.flatnonzero(uv_boundary(edgeuv) & np.repeat(ok, 3))
+    f, e = h // 3, h % 3
+    d = cuv[f, (e + 1) % 3] - cuv[f, e]
+    return labels[f], np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
 
 
 def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
@@ -145,13 +146,14 @@ def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: n
     if not ok.any():
         return float("nan")
     angle, rect, uv_area = chart_rectangles(corner_uv, labels) if rects is None else rects
-    chart, boundary, phi, length = boundary_edges(pos_id, corner_uv, labels, keys=keys) if edges is None else edges
+    chart, phi, length = boundary_edges(pos_id, corner_uv, labels, keys=keys) if edges is None else edges
     half = np.pi / 2
     delta = np.mod(phi - angle[chart], half)
     aligned = np.minimum(delta, half - delta) <= np.deg2rad(tol_deg)
     C = len(angle)
-    total = np.bincount(chart, np.where(boundary, length, 0.0), minlength=C)
-    good = np.bincount(chart, np.where(boundary & aligned, length, 0.0), minlength=C)
+    # per chart, the sums over its boundary half-edges in half-edge order (the other half-edges would add 0.0)
+    total = np.bincount(chart, length, minlength=C)
+    good = np.bincount(chart, np.where(aligned, length, 0.0), minlength=C)
     live = (total > 0) & (rect > 0) & (uv_area > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = good / total

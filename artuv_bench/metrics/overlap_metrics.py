@@ -64,6 +64,8 @@ def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL
     """
     from ..geometry.overlap import overlapping_pairs
 
+    if np.isfinite(UV).all():  # every face is finite: nothing to leave out
+        return overlapping_pairs(UV, F, rel_tol)
     ok = np.flatnonzero(np.isfinite(UV[F]).all(axis=(1, 2)))
     i, j, a = overlapping_pairs(UV, F[ok], rel_tol)
     return ok[i], ok[j], a
