@@ -74,8 +74,8 @@ _HULL_MARGIN = 1e-9
 
 def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
     """``(p,) bool``: the points of ``pts : (p, 2)`` (grouped by ``group : (p,)`` sorted, ``0..n-1``) that may lie
-    on their group's convex hull: all but those strictly inside the quadrilateral of the group's extreme
-    points in x and y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull."""
+    on their group's convex hull: all but those strictly inside the octagon of the group's extreme points
+    in x, y, x + y and x - y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull."""
     x, y = pts[:, 0], pts[:, 1]
     start = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
 
@@ -85,15 +85,22 @@ def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
         g = group[idx]
         return pts[idx[np.r_[True, g[1:] != g[:-1]]]]
 
-    quad = [extreme(x, np.minimum), extreme(y, np.minimum), extreme(x, np.maximum), extreme(y, np.maximum)]
+    s, d = x + y, x - y
+    # counter-clockwise (the directions each point is extreme in turn by 45 degrees): left, bottom-left,
+    # bottom, bottom-right, right, top-right, top, top-left
+    octagon = [extreme(x, np.minimum), extreme(s, np.minimum), extreme(y, np.minimum), extreme(d, np.maximum),
+               extreme(x, np.maximum), extreme(s, np.maximum), extreme(y, np.maximum), extreme(d, np.minimum)]
     span = np.maximum(np.maximum.reduceat(x, start) - np.minimum.reduceat(x, start),
                       np.maximum.reduceat(y, start) - np.minimum.reduceat(y, start))
     tol = (_HULL_MARGIN * span * span)[group]
     inside = np.ones(len(pts), dtype=bool)
-    for a, b in zip(quad, quad[1:] + quad[:1]):  # counter-clockwise: left, bottom, right, top
+    sides = np.zeros(len(pts), dtype=np.int8)
+    for a, b in zip(octagon, octagon[1:] + octagon[:1]):
         A, B = a[group], b[group]
-        inside &= (B[:, 0] - A[:, 0]) * (y - A[:, 1]) - (B[:, 1] - A[:, 1]) * (x - A[:, 0]) > tol
-    return ~inside
+        same = (A[:, 0] == B[:, 0]) & (A[:, 1] == B[:, 1])  # two extremes at one point: no side there
+        inside &= same | ((B[:, 0] - A[:, 0]) * (y - A[:, 1]) - (B[:, 1] - A[:, 1]) * (x - A[:, 0]) > tol)
+        sides += ~same
+    return ~(inside & (sides > 0))  # a group whose extremes are all one point has no inside
 
 
 def _chart_mean(value: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> float:
