@@ -50,21 +50,54 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
     # each chart's distinct UV points, sorted by chart (shapely wants grouped indices)
     uvid = (corner_uv_ids(T) if uvid is None or not ok.all() else uvid).reshape(-1)
     k = int(uvid.max()) + 1
-    key = np.unique(np.repeat(lab, 3) * k + uvid)
-    chart = key // k
     first = first_index(uvid, k)
+    lab3 = np.repeat(lab, 3)
+    own = lab3[first]  # the chart of each UV point's first corner
+    if (lab3 == own[uvid]).all():  # each UV point in one chart: its key once (the ids are dense)
+        key = np.sort(own * k + np.arange(k))
+    else:
+        key = np.unique(lab3 * k + uvid)
+    chart = key // k
     pts = T.reshape(-1, 2)[first[key % k]]
-    present, group = np.unique(chart, return_inverse=True)
+    present, group = _runs(chart)
     keep = _hull_candidates(pts, group, len(present))  # the rectangle depends on the hull only
-    env = shapely.oriented_envelope(shapely.multipoints(pts[keep], indices=group[keep]))
+    env = shapely.oriented_envelope(_multipoints(pts[keep], group[keep], len(present)))
     rect[present] = shapely.area(env)
     coords, idx = shapely.get_coordinates(env, return_index=True)
-    geom, start, count = np.unique(idx, return_index=True, return_counts=True)
+    geom, start = _runs(idx)[0], np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    count = np.diff(np.r_[start, len(idx)])
     d = np.zeros((len(geom), 2))
     two = count >= 2
     d[two] = coords[start[two] + 1] - coords[start[two]]
     angle[present[geom]] = np.arctan2(d[:, 1], d[:, 0])
     return angle, rect, uv_area
+
+
+def _runs(sorted_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(sorted_ids, return_inverse=True)`` of a sorted array, without the sort."""
+    new = np.empty(len(sorted_ids), dtype=bool)
+    new[:1] = True
+    new[1:] = sorted_ids[1:] != sorted_ids[:-1]
+    return sorted_ids[new], np.cumsum(new) - 1
+
+
+def _multipoints(pts: np.ndarray, group: np.ndarray, n: int):
+    """``shapely.multipoints(pts, indices=group)`` for ``group`` sorted, ``0..n-1`` all present (the same
+    geometries), built from well-known binary: no shapely point object per point."""
+    import shapely
+
+    rec = np.empty(len(pts), dtype=[("order", "u1"), ("type", "<u4"), ("x", "<f8"), ("y", "<f8")])
+    rec["order"], rec["type"], rec["x"], rec["y"] = 1, 1, pts[:, 0], pts[:, 1]  # little-endian points
+    body = rec.tobytes()
+    count = np.bincount(group, minlength=n)
+    head = np.empty(n, dtype=[("order", "u1"), ("type", "<u4"), ("n", "<u4")])
+    head["order"], head["type"], head["n"] = 1, 4, count  # little-endian multipoints of `count` points
+    hb, size = head.tobytes(), rec.itemsize
+    ends = (np.cumsum(count) * size).tolist()
+    starts = [0] + ends[:-1]
+    wkb = np.empty(n, dtype=object)
+    wkb[:] = [hb[9 * g: 9 * g + 9] + body[s: e] for g, (s, e) in enumerate(zip(starts, ends))]
+    return shapely.from_wkb(wkb)
 
 
 #: relative margin of :func:`_hull_candidates`: a point closer than this (times the chart's squared
