@@ -426,10 +426,10 @@ _STACKED = 0.5
 class _Triangles:
     """The live triangles of ``UV, F`` (positive UV area, finite) and what every test needs of them."""
 
-    def __init__(self, UV: np.ndarray, F: np.ndarray):
+    def __init__(self, UV: np.ndarray, F: np.ndarray, signed: np.ndarray | None = None):
         F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
         UV = np.asarray(UV)
-        signed = signed_areas_2d(UV, F)
+        signed = signed_areas_2d(UV, F) if signed is None else signed
         self.area = np.abs(signed)  # in the input's precision: which triangles are degenerate, the threshold
         UV = UV.astype(np.float64, copy=False)  # the geometry in float64
         live = np.flatnonzero((self.area > 0) & np.isfinite(self.area))
@@ -531,8 +531,8 @@ class _Triangles:
 
 
 def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL,
-                      group: np.ndarray | None = None,
-                      need: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      group: np.ndarray | None = None, need: np.ndarray | None = None,
+                      signed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs ``(i, j)``, ``i < j``, of UV triangles overlapping with positive area, and the areas.
 
     With ``group : (m,) int`` only pairs from different groups are returned
@@ -540,9 +540,10 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_RE
     ``need : (m,) bool`` only pairs with at least one needed triangle are measured (the
     islands a caller asks about, against everything else).
     Degenerate triangles (zero UV area) take part in no pair, nor do triangles with
-    non-finite UVs.  Pairs come sorted by ``(i, j)``; the areas are shapely's.
+    non-finite UVs.  Pairs come sorted by ``(i, j)``; the areas are shapely's.  ``signed``:
+    ``signed_areas_2d(UV, F)`` when the caller has it.
     """
-    T = _Triangles(UV, F)
+    T = _Triangles(UV, F, signed)
     if T.n < 2:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0)

@@ -180,14 +180,18 @@ class _Layout:
         return np.unique(np.asarray(self._given), return_inverse=True)[1].reshape(-1)  # dense 0..C-1
 
     @cached_property
-    def uv_areas(self) -> np.ndarray:
-        from . import overlap_metrics as O
-        return O.uv_areas(self.UV, self.FUV)
+    def signed_uv_areas(self) -> np.ndarray:
+        from ..geometry import signed_areas_2d
+        return signed_areas_2d(self.UV, self.FUV)
+
+    @cached_property
+    def uv_areas(self) -> np.ndarray:  # == overlap_metrics.uv_areas
+        return np.abs(self.signed_uv_areas)
 
     @cached_property
     def pairs(self):
         from . import overlap_metrics as O
-        return O.uv_overlap_pairs(self.UV, self.FUV)
+        return O.uv_overlap_pairs(self.UV, self.FUV, signed=self.signed_uv_areas)
 
 
 def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = DEFAULT_TEXELS,

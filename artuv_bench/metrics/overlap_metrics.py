@@ -57,15 +57,17 @@ def flipped_pct_raw(det: np.ndarray, valid: np.ndarray, degenerate: np.ndarray) 
     return 100.0 * (valid & ~degenerate & (det < 0)).sum() / n if n else float("nan")
 
 
-def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL) -> Pairs:
+def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL,
+                     signed: np.ndarray | None = None) -> Pairs:
     """Overlapping UV triangle pairs ``(i, j, area)`` of ``UV : (k, 2)``, ``F : (m, 3)`` (face ids into ``F``).
 
-    :func:`artuv_bench.geometry.overlap.overlapping_pairs` on the faces with finite UVs.
+    :func:`artuv_bench.geometry.overlap.overlapping_pairs` on the faces with finite UVs.  ``signed``:
+    ``signed_areas_2d(UV, F)`` when the caller has it.
     """
     from ..geometry.overlap import overlapping_pairs
 
     if np.isfinite(UV).all():  # every face is finite: nothing to leave out
-        return overlapping_pairs(UV, F, rel_tol)
+        return overlapping_pairs(UV, F, rel_tol, signed=signed)
     ok = np.flatnonzero(np.isfinite(UV[F]).all(axis=(1, 2)))
     i, j, a = overlapping_pairs(UV, F[ok], rel_tol)
     return ok[i], ok[j], a
