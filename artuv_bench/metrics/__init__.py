@@ -256,7 +256,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     put("overlap_pct", lambda: O.overlap_pct(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
     put("overlap_stacked_pct", lambda: O.overlap_stacked_pct(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
     put("overlap_pct_within", lambda: O.overlap_pct_within(UV, FUV, L.islands, pairs=L.pairs, areas=L.uv_areas))
-    put("utilization", lambda: P.utilization(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
+    put("utilization", lambda: P.utilization(UV, FUV, pairs=L.pairs, areas=L.uv_areas, corner_uv=L.U))
     put("fragments", lambda: S.fragments(L.islands))
     put("seam_length", lambda: S.seam_length(surface.X, *L.keys, area_total=float(area.sum())))
     if want & {"boundary_axis_alignment", "boundary_axis_alignment_uv", "rectangularity"}:

@@ -83,16 +83,18 @@ def _total_uv_area(UV, F, areas: np.ndarray | None = None) -> float:
     return float(s[np.isfinite(s)].sum())
 
 
-def robust_union(geoms, extent: float):
+def robust_union(geoms, extent):
     """``shapely.union_all(geoms)``; where GEOS's exact noding fails on near-degenerate input (a
     ``TopologyException``, seen on layouts of many stacked charts) the union is formed again with snap
-    rounding on a grid of ``UNION_GRID_REL * extent``, which moves vertices by at most that much."""
+    rounding on a grid of ``UNION_GRID_REL * extent``, which moves vertices by at most that much.
+    ``extent``: a float, or a function giving it (called only then)."""
     import shapely
     from shapely.errors import GEOSException
 
     try:
         return shapely.union_all(geoms)
     except GEOSException:
+        extent = extent() if callable(extent) else extent
         return shapely.union_all(geoms, grid_size=max(extent, 1e-300) * UNION_GRID_REL)
 
 
@@ -122,10 +124,8 @@ def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None, areas
         return 0.0
     involved = np.unique(np.r_[i, j])
     tris = shapely.polygons(UV[F[involved]])
-    where = {f: k for k, f in enumerate(involved)}
-    ii = np.fromiter((where[f] for f in i), dtype=np.int64, count=len(i))
-    jj = np.fromiter((where[f] for f in j), dtype=np.int64, count=len(j))
-    extent = _extent(UV)
+    ii, jj = np.searchsorted(involved, i), np.searchsorted(involved, j)  # positions in `involved`
+    extent = lambda: _extent(UV)  # noqa: E731  (only where a union needs the retry)
     twice = float(robust_union(shapely.intersection(tris[ii], tris[jj]), extent).area)
     others = np.ones(len(F), dtype=bool)
     others[involved] = False

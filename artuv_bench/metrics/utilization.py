@@ -16,16 +16,18 @@ from __future__ import annotations
 import numpy as np
 
 
-def clipped_areas(UV: np.ndarray, F: np.ndarray, areas: np.ndarray | None = None) -> np.ndarray:
+def clipped_areas(UV: np.ndarray, F: np.ndarray, areas: np.ndarray | None = None,
+                  corner_uv: np.ndarray | None = None) -> np.ndarray:
     """``(m,) float64``: area of each UV triangle inside ``[0, 1]^2`` (0 for non-finite faces).
 
     Triangles inside the square keep their area, triangles outside score 0, and
     only the ones crossing its border are clipped (shapely, exact up to float
-    rounding).  ``areas``: the unsigned UV areas (:func:`.overlap_metrics.uv_areas`) when the caller has them.
+    rounding).  ``areas``: the unsigned UV areas (:func:`.overlap_metrics.uv_areas`) when the caller
+    has them; ``corner_uv``: ``UV[F]`` when the caller has it.
     """
     import shapely
 
-    T = UV[F]
+    T = UV[F] if corner_uv is None else corner_uv
     (ax, ay), (bx, by), (cx, cy) = T[:, 0].T, T[:, 1].T, T[:, 2].T
     area = np.abs(0.5 * ((bx - ax) * (cy - ay) - (by - ay) * (cx - ax))) if areas is None else areas  # uv_areas
     finite = np.isfinite(ax) & np.isfinite(ay) & np.isfinite(bx) & np.isfinite(by) & np.isfinite(cx) & np.isfinite(cy)
@@ -41,12 +43,13 @@ def clipped_areas(UV: np.ndarray, F: np.ndarray, areas: np.ndarray | None = None
     return out
 
 
-def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None, areas: np.ndarray | None = None) -> float:
+def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None, areas: np.ndarray | None = None,
+                corner_uv: np.ndarray | None = None) -> float:
     """``100 * area([0, 1]^2 ∩ union of UV triangles)`` (module docstring), in %.
 
     ``UV : (k, 2)``, ``F : (m, 3)``; ``pairs`` from
     :func:`.overlap_metrics.uv_overlap_pairs` and ``areas`` from :func:`.overlap_metrics.uv_areas`,
-    computed when not given.  NaN for no faces.
+    computed when not given; ``corner_uv``: ``UV[F]`` when the caller has it.  NaN for no faces.
     """
     import shapely
 
@@ -54,7 +57,7 @@ def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None, areas
 
     if len(F) == 0:
         return float("nan")
-    clipped = clipped_areas(UV, F, areas)
+    clipped = clipped_areas(UV, F, areas, corner_uv)
     i, j, _ = uv_overlap_pairs(UV, F) if pairs is None else pairs
     involved = np.zeros(len(F), dtype=bool)
     involved[i] = involved[j] = True
@@ -63,6 +66,6 @@ def utilization(UV: np.ndarray, F: np.ndarray, pairs: tuple | None = None, areas
     if len(keep):
         box = shapely.box(0.0, 0.0, 1.0, 1.0)
         from .overlap_metrics import _extent, robust_union
-        union = robust_union(shapely.polygons(UV[F[keep]]), _extent(UV))
+        union = robust_union(shapely.polygons(UV[F[keep]]), lambda: _extent(UV))
         total += float(shapely.area(shapely.intersection(union, box)))
     return 100.0 * total
