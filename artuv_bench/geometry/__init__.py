@@ -50,6 +50,29 @@ ALIGN_REL_TOL = 1e-6
 UNION_GRID_REL = 1e-9
 
 
+def rows_all(mask: np.ndarray) -> np.ndarray:
+    """``(m,) bool``: ``mask.all(axis=(1, ...))`` of a boolean ``(m, ...)`` array: at once when every entry
+    is true (the usual case: a whole-array test is many times faster than one per row), else by columns."""
+    mask = mask.reshape(len(mask), -1)
+    if mask.all():
+        return np.ones(len(mask), dtype=bool)
+    out = mask[:, 0].copy()
+    for c in range(1, mask.shape[1]):
+        out &= mask[:, c]
+    return out
+
+
+def rows_any(mask: np.ndarray) -> np.ndarray:
+    """``(m,) bool``: ``mask.any(axis=(1, ...))`` of a boolean ``(m, ...)`` array (as :func:`rows_all`)."""
+    mask = mask.reshape(len(mask), -1)
+    if not mask.any():
+        return np.zeros(len(mask), dtype=bool)
+    out = mask[:, 0].copy()
+    for c in range(1, mask.shape[1]):
+        out |= mask[:, c]
+    return out
+
+
 def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Weld equal positions.  Returns ``(index (n,) int64, unique (k, 3))``.
 
@@ -66,7 +89,7 @@ def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         ks = key[order]
         new = np.empty(len(ks), dtype=bool)
         new[0] = True
-        new[1:] = (ks[1:] != ks[:-1]).any(axis=1)
+        new[1:] = rows_any(ks[1:] != ks[:-1])
         inverse = np.empty(len(ks), dtype=np.int64)
         inverse[order] = np.cumsum(new) - 1
         return inverse, V[order[new]]

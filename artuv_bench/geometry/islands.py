@@ -36,7 +36,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from . import signed_areas_2d, triangle_areas_3d
+from . import rows_any, signed_areas_2d, triangle_areas_3d
 from . import weld
 from .mesh import Mesh
 
@@ -70,7 +70,7 @@ def corner_uv_ids(corner_uv: np.ndarray, uv_tol: float = 0.0) -> np.ndarray:
     # one complex number per UV: numpy sorts complex lexicographically, 8x faster than unique(axis=0)
     _, uvid = np.unique(c.view(np.complex128).reshape(-1), return_inverse=True)
     uvid = uvid.reshape(-1).astype(np.int64)
-    nan = np.isnan(c).any(axis=1)
+    nan = rows_any(np.isnan(c))
     if nan.any():
         uvid[nan] = uvid.max(initial=-1) + 1 + np.arange(int(nan.sum()))
     return uvid.reshape(-1, 3)
@@ -134,7 +134,7 @@ def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray, uv_tol: float = 0.0
             _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
             _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
     edgeuv = edgeuv.reshape(-1)
-    nan = np.isnan(np.asarray(corner_uv, dtype=np.float64)).any(axis=2)
+    nan = rows_any(np.isnan(np.asarray(corner_uv, dtype=np.float64)).reshape(-1, 2)).reshape(m, 3)
     if nan.any():  # a NaN agrees with nothing, itself included: its half-edges' UV keys are all distinct
         he = (nan[:, [0, 1, 2]] | nan[:, [1, 2, 0]]).reshape(-1)
         edgeuv[he] = edgeuv.max() + 1 + np.arange(int(he.sum()))

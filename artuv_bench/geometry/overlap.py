@@ -27,7 +27,7 @@ import itertools
 import numpy as np
 import shapely
 
-from . import OVERLAP_REL_TOL, SAT_REL_TOL, signed_areas_2d
+from . import OVERLAP_REL_TOL, SAT_REL_TOL, rows_all, signed_areas_2d
 from . import TOPO_EPS as _TOPO_EPS
 #: candidate pairs per batch through the exact tests (bounds the memory)
 _BATCH = 1 << 20
@@ -435,7 +435,7 @@ class _Triangles:
         live = np.flatnonzero((self.area > 0) & np.isfinite(self.area))
         FL = F[live]
         X, Y = UV[FL, 0], UV[FL, 1]
-        fin = np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)
+        fin = rows_all(np.isfinite(X)) & rows_all(np.isfinite(Y))
         if not fin.all():
             live, FL, X, Y = live[fin], FL[fin], X[fin], Y[fin]
         self.UV, self.live, self.FL, self.X, self.Y = UV, live, FL, X, Y

@@ -159,12 +159,14 @@ class _Layout:
     @cached_property
     def keys(self):
         from . import seams as S
-        Uf = np.where(np.isfinite(self.U), self.U, 0.0)  # the half-edge keys need finite UVs
+        U = self.U  # the half-edge keys need finite UVs
+        Uf = U if U.dtype == np.float64 and self.finite.all() else np.where(np.isfinite(U), U, 0.0)
         return S.halfedge_keys(self.surface.pos_id, Uf, uvid=self.uvid if self.finite.all() else None)
 
     @cached_property
     def finite(self) -> np.ndarray:
-        return np.isfinite(self.U).all(axis=(1, 2))
+        from ..geometry import rows_all
+        return rows_all(np.isfinite(self.U))
 
     @cached_property
     def uvid(self) -> np.ndarray:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import AREA_EPS
+from ..geometry import AREA_EPS, rows_all
 
 
 def triangle_frames(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -32,7 +32,7 @@ def triangle_frames(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         b = (e1 * e2).sum(1) / a          # x3's coordinate along t1
         c = twice_area / a                # x3's height over the edge x1x2
-    ok = np.isfinite(X).all(axis=(1, 2)) & (twice_area > AREA_EPS * longest2) & (longest2 > 0)
+    ok = rows_all(np.isfinite(X)) & (twice_area > AREA_EPS * longest2) & (longest2 > 0)
     return a, b, c, twice_area, ok
 
 
@@ -53,8 +53,8 @@ def face_jacobians(X: np.ndarray, U: np.ndarray, frames: tuple | None = None) ->
         J = np.empty((len(U), 2, 2))
         J[:, :, 0] = d[:, 0] / a[:, None]
         J[:, :, 1] = (d[:, 1] - d[:, 0] * (b / a)[:, None]) / c[:, None]
-    valid = ok & np.isfinite(U).all(axis=(1, 2))
-    valid &= np.isfinite(J).all(axis=(1, 2))
+    valid = ok & rows_all(np.isfinite(U))
+    valid &= rows_all(np.isfinite(J))
     J[~valid] = np.nan
     return J, valid
 

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import corner_signed_areas_2d
+from ..geometry import corner_signed_areas_2d, rows_all
 from .definitions import AXIS_TOL_DEG
 from .seams import corner_uv_ids, first_index, halfedge_keys, uv_boundary
 
 
 def _finite(corner_uv: np.ndarray) -> np.ndarray:
-    return np.isfinite(corner_uv).all(axis=(1, 2))
+    return rows_all(np.isfinite(corner_uv))
 
 
 def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
@@ -162,7 +162,8 @@ def boundary_edges(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray
     """
     labels = np.asarray(labels, dtype=np.int64)
     ok = _finite(corner_uv)
-    cuv = np.where(ok[:, None, None], corner_uv, 0.0)
+    all_ok = corner_uv.dtype == np.float64 and ok.all()
+    cuv = corner_uv if all_ok else np.where(ok[:, None, None], corner_uv, 0.0)  # (the same values)
     _, edgeuv = halfedge_keys(pos_id, cuv) if keys is None else keys
     h = np.flatnonzero(uv_boundary(edgeuv) & np.repeat(ok, 3))
     f, e = h // 3, h % 3
