@@ -53,7 +53,7 @@ UNION_GRID_REL = 1e-9
 def rows_all(mask: np.ndarray) -> np.ndarray:
     """``(m,) bool``: ``mask.all(axis=(1, ...))`` of a boolean ``(m, ...)`` array: at once when every entry
     is true (the usual case: a whole-array test is many times faster than one per row), else by columns."""
-    mask = mask.reshape(len(mask), -1)
+    mask = mask.reshape(len(mask), int(np.prod(mask.shape[1:])))
     if mask.all():
         return np.ones(len(mask), dtype=bool)
     out = mask[:, 0].copy()
@@ -64,7 +64,7 @@ def rows_all(mask: np.ndarray) -> np.ndarray:
 
 def rows_any(mask: np.ndarray) -> np.ndarray:
     """``(m,) bool``: ``mask.any(axis=(1, ...))`` of a boolean ``(m, ...)`` array (as :func:`rows_all`)."""
-    mask = mask.reshape(len(mask), -1)
+    mask = mask.reshape(len(mask), int(np.prod(mask.shape[1:])))
     if not mask.any():
         return np.zeros(len(mask), dtype=bool)
     out = mask[:, 0].copy()

@@ -36,6 +36,7 @@ _CELL_X, _CELL_Y = 16.0, 2.0
 #: at most this many grid entries per triangle on average (else the cells grow)
 _MAX_ENTRIES = 8
 #: the sweep's last entries (at most this many, or a 32nd of all) are paired with the rest of their cells in one go
+#: (a negative value: never)
 _SWEEP_TAIL = 512
 
 
@@ -237,7 +238,8 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, g
     bx0, bx1, by0, by1 = x0[tri], x1[tri], y0[tri], y1[tri]
     P = np.flatnonzero(follow > 0)
     buf_a, buf_b, size, d = [], [], 0, 1
-    few = max(_SWEEP_TAIL, E >> 5)
+    few = max(_SWEEP_TAIL, E >> 5) if _SWEEP_TAIL >= 0 else -1  # -1: sweep to the end
+    last = False
     while len(P):
         Q = P + d
         if len(P) <= few:  # the sweep's tail: the few entries left against all the rest of their cells at once
@@ -246,7 +248,7 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, g
             if n_rest <= max(1 << 16, 4 * E):
                 P = np.repeat(P, rest)
                 Q = P + d + (np.arange(n_rest) - np.repeat(np.cumsum(rest) - rest, rest))
-                few = -1  # the last round
+                last = True
         # sweep: Q starts at or right of P (in x0 order), so x-overlap is x0[Q] < x1[P];
         # once that fails it fails for every later Q of the cell
         live = bx0[Q] < bx1[P]
@@ -260,7 +262,7 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, g
             if size >= _BATCH:
                 yield np.concatenate(buf_a), np.concatenate(buf_b)
                 buf_a, buf_b, size = [], [], 0
-        if few < 0:
+        if last:
             break
         d += 1
         P = P[follow[P] >= d]
