@@ -115,8 +115,16 @@ def separated(A: np.ndarray, B: np.ndarray, rel_tol: float = SAT_REL_TOL) -> np.
 
 # ---------------------------------------------------------------- shared edges and vertices
 
-#: per corner c of a triangle: the next and the previous corner
-_NEXT, _PREV = np.array([1, 2, 0], dtype=np.int64), np.array([2, 0, 1], dtype=np.int64)
+#: the corner tables of :func:`_topology_disjoint`, indexed by the shared-corner flags ``s0 + 2 s1`` (+ 4 when
+#: counter-clockwise).  A shared edge: A's corners u, v (the edge, in A's order after A's unshared corner) and
+#: B's unshared corner w.  A shared vertex: its corner p, then the corners after and before it,
+#: counter-clockwise around p.
+_EDGE_U = np.array([1, 2, 1, 0], dtype=np.int64)   # flags 2 (corner 0 unshared): u, v = 1, 2; 1: 2, 0; 3: 0, 1
+_EDGE_V = (_EDGE_U + 1) % 3
+_EDGE_W = np.array([0, 1, 0, 2], dtype=np.int64)   # B's first unshared corner
+_APEX = np.array([2, 0, 1, 0], dtype=np.int64)
+_WEDGE_1 = np.r_[(_APEX + 2) % 3, (_APEX + 1) % 3]  # clockwise (+0): the previous corner; counter-clockwise (+4): the next
+_WEDGE_2 = np.r_[(_APEX + 1) % 3, (_APEX + 2) % 3]
 
 
 def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
@@ -149,11 +157,10 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
 
     e = np.flatnonzero(ns == 2)  # a shared edge u -> v (in A's order after A's third vertex)
     if len(e):
-        m0, m1 = mA0[e], mA1[e]
-        cu = np.where(~m0, 1, np.where(~m1, 2, 0))  # corners of A
+        ca = mA0[e].view(np.int8) + (mA1[e].view(np.int8) << 1)  # which of A's corners 0, 1 are shared
         ae, be = 3 * a[e], 3 * b[e]
-        iu, iv = ae + cu, ae + _NEXT[cu]
-        iw = be + np.where(~mB0[e], 0, np.where(~mB1[e], 1, 2))  # B's third vertex, a corner of B
+        iu, iv = ae + _EDGE_U[ca], ae + _EDGE_V[ca]
+        iw = be + _EDGE_W[mB0[e].view(np.int8) + (mB1[e].view(np.int8) << 1)]  # B's third vertex, a corner of B
         Ux, Uy = Xf[iu], Yf[iu]
         uvx, uvy = Xf[iv] - Ux, Yf[iv] - Uy
         uwx, uwy = Xf[iw] - Ux, Yf[iw] - Uy
@@ -165,10 +172,9 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
     if len(s):
         def wedge(M0, M1, sg, base):
             """The apex's corner and the two other corners, counter-clockwise around it."""
-            p = np.where(M0, 0, np.where(M1, 1, 2))
-            nxt, prv = _NEXT[p], _PREV[p]
-            ccw = sg > 0
-            return base + p, base + np.where(ccw, nxt, prv), base + np.where(ccw, prv, nxt)
+            code = M0.view(np.int8) + (M1.view(np.int8) << 1)
+            turn = code + ((sg > 0).view(np.int8) << 2)
+            return base + _APEX[code], base + _WEDGE_1[turn], base + _WEDGE_2[turn]
 
         sa, sb = a[s], b[s]
         ip, ia1, ia2 = wedge(mA0[s], mA1[s], sign[sa], 3 * sa)
