@@ -369,6 +369,8 @@ def test_neatness_fast_paths_equal_the_straightforward_ones():
         rects = N.chart_rectangles(U, labels)
         assert same_bytes(rects, rectangles_with_every_point(U, labels)), mesh.name
         assert same_bytes(rects, N.chart_rectangles(U, labels, uvid=corner_uv_ids(U))), mesh.name
+        sparse = corner_uv_ids(U) * 2  # ids that are not dense: np.unique's path
+        assert same_bytes(rects, N.chart_rectangles(U, labels, uvid=sparse)), mesh.name
         for r in (rects, (np.zeros_like(rects[0]),) + tuple(rects[1:])):
             got = N.boundary_axis_alignment(pos_id, U, labels, keys=keys, rects=r)
             want = alignment_with_every_half_edge(pos_id, U, labels, keys, r)

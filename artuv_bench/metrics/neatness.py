@@ -52,8 +52,9 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
     k = int(uvid.max()) + 1
     first = first_index(uvid, k)
     lab3 = np.repeat(lab, 3)
-    own = lab3[first]  # the chart of each UV point's first corner
-    if (lab3 == own[uvid]).all():  # each UV point in one chart: its key once (the ids are dense)
+    dense = bool((first < len(uvid)).all())  # every id 0..k-1 used
+    own = lab3[first] if dense else None  # the chart of each UV point's first corner
+    if dense and (lab3 == own[uvid]).all():  # each UV point in one chart: its key once
         key = np.sort(own * k + np.arange(k))
     else:
         key = np.unique(lab3 * k + uvid)
