@@ -50,6 +50,29 @@ ALIGN_REL_TOL = 1e-6
 UNION_GRID_REL = 1e-9
 
 
+def rows_all(mask: np.ndarray) -> np.ndarray:
+    """``(m,) bool``: ``mask.all(axis=(1, ...))`` of a boolean ``(m, ...)`` array: at once when every entry
+    is true (the usual case: a whole-array test is many times faster than one per row), else by columns."""
+    mask = mask.reshape(len(mask), int(np.prod(mask.shape[1:])))
+    if mask.all():
+        return np.ones(len(mask), dtype=bool)
+    out = mask[:, 0].copy()
+    for c in range(1, mask.shape[1]):
+        out &= mask[:, c]
+    return out
+
+
+def rows_any(mask: np.ndarray) -> np.ndarray:
+    """``(m,) bool``: ``mask.any(axis=(1, ...))`` of a boolean ``(m, ...)`` array (as :func:`rows_all`)."""
+    mask = mask.reshape(len(mask), int(np.prod(mask.shape[1:])))
+    if not mask.any():
+        return np.zeros(len(mask), dtype=bool)
+    out = mask[:, 0].copy()
+    for c in range(1, mask.shape[1]):
+        out |= mask[:, c]
+    return out
+
+
 def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Weld equal positions.  Returns ``(index (n,) int64, unique (k, 3))``.
 
@@ -59,6 +82,17 @@ def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     key = V + 0.0  # turns -0.0 into 0.0 so the byte-wise unique agrees with ==
     if tol > 0:
         key = np.round(V / tol)
+    if key.ndim == 2 and len(key) and np.isfinite(key).all():
+        # np.unique(axis=0)'s answer from a lexicographic sort of the columns (stable, so each
+        # position's first vertex comes first): ids are the ranks of the sorted distinct rows
+        order = np.lexsort(key.T[::-1])
+        ks = key[order]
+        new = np.empty(len(ks), dtype=bool)
+        new[0] = True
+        new[1:] = rows_any(ks[1:] != ks[:-1])
+        inverse = np.empty(len(ks), dtype=np.int64)
+        inverse[order] = np.cumsum(new) - 1
+        return inverse, V[order[new]]
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     return inverse.reshape(-1).astype(np.int64), V[first]
 

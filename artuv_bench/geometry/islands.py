@@ -36,7 +36,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from . import signed_areas_2d, triangle_areas_3d
+from . import rows_any, signed_areas_2d, triangle_areas_3d
 from . import weld
 from .mesh import Mesh
 
@@ -70,7 +70,7 @@ def corner_uv_ids(corner_uv: np.ndarray, uv_tol: float = 0.0) -> np.ndarray:
     # one complex number per UV: numpy sorts complex lexicographically, 8x faster than unique(axis=0)
     _, uvid = np.unique(c.view(np.complex128).reshape(-1), return_inverse=True)
     uvid = uvid.reshape(-1).astype(np.int64)
-    nan = np.isnan(c).any(axis=1)
+    nan = rows_any(np.isnan(c))
     if nan.any():
         uvid[nan] = uvid.max(initial=-1) + 1 + np.arange(int(nan.sum()))
     return uvid.reshape(-1, 3)
@@ -114,16 +114,27 @@ def halfedge_keys(pos_id: np.ndarray, corner_uv: np.ndarray, uv_tol: float = 0.0
     lo, hi = np.where(swap, b, a), np.where(swap, a, b)
     ulo, uhi = np.where(swap, ub, ua), np.where(swap, ua, ub)
     n = int(max(a.max(initial=0), b.max(initial=0))) + 1
-    _, edge3d = np.unique(lo * n + hi, return_inverse=True)
     k = int(uvid.max(initial=0)) + 1
-    E = int(edge3d.max(initial=0)) + 1
-    if E * k * k < 2 ** 62:  # one key (edge, low UV, high UV): the same dense ids as the two steps below
-        _, edgeuv = np.unique((edge3d * k + ulo) * k + uhi, return_inverse=True)
+    if m and n * n * k * k < 2 ** 62:
+        # one sort of the key (3D edge, low UV, high UV) gives both: the dense ids of a sorted key are
+        # its ranks, and the 3D edge's are the ranks of the key's leading part (what np.unique gives)
+        key = (lo * n + hi) * (k * k) + (ulo * k + uhi)
+        order = np.argsort(key)
+        ks = key[order]
+        edgeuv, edge3d = np.empty(3 * m, dtype=np.int64), np.empty(3 * m, dtype=np.int64)
+        edgeuv[order] = np.cumsum(np.r_[True, ks[1:] != ks[:-1]]) - 1
+        ks //= k * k
+        edge3d[order] = np.cumsum(np.r_[True, ks[1:] != ks[:-1]]) - 1
     else:
-        _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
-        _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
+        _, edge3d = np.unique(lo * n + hi, return_inverse=True)
+        E = int(edge3d.max(initial=0)) + 1
+        if E * k * k < 2 ** 62:  # one key (edge, low UV, high UV): the same dense ids as the two steps below
+            _, edgeuv = np.unique((edge3d * k + ulo) * k + uhi, return_inverse=True)
+        else:
+            _, uvpair = np.unique(ulo * k + uhi, return_inverse=True)
+            _, edgeuv = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)
     edgeuv = edgeuv.reshape(-1)
-    nan = np.isnan(np.asarray(corner_uv, dtype=np.float64)).any(axis=2)
+    nan = rows_any(np.isnan(np.asarray(corner_uv, dtype=np.float64)).reshape(-1, 2)).reshape(m, 3)
     if nan.any():  # a NaN agrees with nothing, itself included: its half-edges' UV keys are all distinct
         he = (nan[:, [0, 1, 2]] | nan[:, [1, 2, 0]]).reshape(-1)
         edgeuv[he] = edgeuv.max() + 1 + np.arange(int(he.sum()))

@@ -27,7 +27,7 @@ import itertools
 import numpy as np
 import shapely
 
-from . import OVERLAP_REL_TOL, SAT_REL_TOL, signed_areas_2d
+from . import OVERLAP_REL_TOL, SAT_REL_TOL, rows_all, signed_areas_2d
 from . import TOPO_EPS as _TOPO_EPS
 #: candidate pairs per batch through the exact tests (bounds the memory)
 _BATCH = 1 << 20
@@ -35,6 +35,9 @@ _BATCH = 1 << 20
 _CELL_X, _CELL_Y = 16.0, 2.0
 #: at most this many grid entries per triangle on average (else the cells grow)
 _MAX_ENTRIES = 8
+#: the sweep's last entries (at most this many, or a 32nd of all) are paired with the rest of their cells in one go
+#: (a negative value: never)
+_SWEEP_TAIL = 512
 
 
 def triangle_polygons(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -50,33 +53,52 @@ def _sat_data(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     the triangle's own projection range on them ``lo0..2, hi0..2``, and its size
     (largest box side)."""
     m = len(X)
-    D = np.empty((m, 19))
-    D[:, 0:6:2], D[:, 1:6:2] = X, Y
+    D = np.empty((19, m))  # built as columns (what the tests read); returned as its (m, 19) transpose
+    D[0:6:2], D[1:6:2] = X.T, Y.T
     for e in range(3):
         f = (e + 1) % 3
         nx, ny = -(Y[:, f] - Y[:, e]), X[:, f] - X[:, e]
         ln = np.maximum(np.sqrt(nx * nx + ny * ny), 1e-300)
         nx, ny = nx / ln, ny / ln
-        D[:, 6 + 2 * e], D[:, 7 + 2 * e] = nx, ny
+        D[6 + 2 * e], D[7 + 2 * e] = nx, ny
         q0, q1, q2 = (X[:, v] * nx + Y[:, v] * ny for v in range(3))
-        D[:, 12 + e] = np.minimum(np.minimum(q0, q1), q2)
-        D[:, 15 + e] = np.maximum(np.maximum(q0, q1), q2)
+        D[12 + e] = np.minimum(np.minimum(q0, q1), q2)
+        D[15 + e] = np.maximum(np.maximum(q0, q1), q2)
     ext_x = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2]) - np.minimum(np.minimum(X[:, 0], X[:, 1]), X[:, 2])
     ext_y = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2]) - np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
-    D[:, 18] = np.maximum(ext_x, ext_y)
-    return D
+    D[18] = np.maximum(ext_x, ext_y)
+    return D.T
 
 
 def _sat_separated(DA: np.ndarray, DB: np.ndarray, rel_tol: float) -> np.ndarray:
     """``(k,) bool`` from the ``_sat_data`` rows of the two triangles of each pair."""
-    tol = rel_tol * np.maximum(DA[:, 18], DB[:, 18])
-    sep = np.zeros(len(DA), dtype=bool)
-    for S, O in ((DA, DB), (DB, DA)):  # O projected on S's normals
+    k = np.arange(len(DA))
+    return _sat_separated_at(np.ascontiguousarray(DA.T), k, np.ascontiguousarray(DB.T), k, rel_tol)
+
+
+def _sat_separated_at(DA: np.ndarray, ia: np.ndarray, DB: np.ndarray, ib: np.ndarray, rel_tol: float) -> np.ndarray:
+    """``(k,) bool``: :func:`_sat_separated` of the rows ``ia`` of ``DA`` and ``ib`` of ``DB``, both given as
+    columns (``(19, n)``, the transpose of :func:`_sat_data`'s).
+
+    The pairs are separated when any of the twelve tests (six edge normals, two sides) says so; each
+    test is made only on the pairs no earlier test separated, with the same arithmetic for each pair
+    as when every test is made on every pair, so the answer is the same.
+    """
+    tol = rel_tol * np.maximum(DA[18][ia], DB[18][ib])
+    sep = np.zeros(len(ia), dtype=bool)
+    left = np.arange(len(ia))  # the pairs not separated yet
+    for S, iS, O, iO in ((DA, ia, DB, ib), (DB, ib, DA, ia)):  # O projected on S's normals
         for e in range(3):
-            nx, ny = S[:, 6 + 2 * e], S[:, 7 + 2 * e]
-            q0, q1, q2 = (O[:, 2 * v] * nx + O[:, 2 * v + 1] * ny for v in range(3))
-            sep |= S[:, 15 + e] <= np.minimum(np.minimum(q0, q1), q2) + tol
-            sep |= np.maximum(np.maximum(q0, q1), q2) <= S[:, 12 + e] + tol
+            if not len(left):
+                return sep
+            s, o = iS[left], iO[left]
+            nx, ny = S[6 + 2 * e][s], S[7 + 2 * e][s]
+            q0, q1, q2 = (O[2 * v][o] * nx + O[2 * v + 1][o] * ny for v in range(3))
+            t = tol[left]
+            hit = S[15 + e][s] <= np.minimum(np.minimum(q0, q1), q2) + t
+            hit |= np.maximum(np.maximum(q0, q1), q2) <= S[12 + e][s] + t
+            sep[left[hit]] = True
+            left = left[~hit]
     return sep
 
 
@@ -93,16 +115,20 @@ def separated(A: np.ndarray, B: np.ndarray, rel_tol: float = SAT_REL_TOL) -> np.
 
 # ---------------------------------------------------------------- shared edges and vertices
 
-def _cross(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    return p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
-
-
-def _norm(p: np.ndarray) -> np.ndarray:
-    return np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1])
+#: the corner tables of :func:`_topology_disjoint`, indexed by the shared-corner flags ``s0 + 2 s1`` (+ 4 when
+#: counter-clockwise).  A shared edge: A's corners u, v (the edge, in A's order after A's unshared corner) and
+#: B's unshared corner w.  A shared vertex: its corner p, then the corners after and before it,
+#: counter-clockwise around p.
+_EDGE_U = np.array([1, 2, 1, 0], dtype=np.int64)   # flags 2 (corner 0 unshared): u, v = 1, 2; 1: 2, 0; 3: 0, 1
+_EDGE_V = (_EDGE_U + 1) % 3
+_EDGE_W = np.array([0, 1, 0, 2], dtype=np.int64)   # B's first unshared corner
+_APEX = np.array([2, 0, 1, 0], dtype=np.int64)
+_WEDGE_1 = np.r_[(_APEX + 2) % 3, (_APEX + 1) % 3]  # clockwise (+0): the previous corner; counter-clockwise (+4): the next
+_WEDGE_2 = np.r_[(_APEX + 1) % 3, (_APEX + 2) % 3]
 
 
 def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
-                       a: np.ndarray, b: np.ndarray) -> np.ndarray:
+                       a: np.ndarray, b: np.ndarray, XY: tuple | None = None) -> np.ndarray:
     """``(k,) bool``: pairs ``a, b`` of triangles ``FL = (F[:, 0], F[:, 1], F[:, 2])`` sharing a UV edge or vertex (by
     index) that do not overlap (beyond far less than the separating-axis tolerance).
 
@@ -110,8 +136,15 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
     A shared vertex ``p``: the two wedges at ``p`` are separated by the line of one
     of the four edges through ``p`` (convex wedges with a common apex and disjoint
     interiors always are).  Other pairs, and those not decided, give False.
-    ``sign``: the triangles' windings (+1 counter-clockwise, -1 clockwise).
+    ``sign``: the triangles' windings (+1 counter-clockwise, -1 clockwise).  ``XY``: the
+    triangles' corner coordinates ``(X.ravel(), Y.ravel())`` with ``X[t, c] = UV[FL[c][t], 0]``
+    (made from ``UV`` and ``FL`` when not given); a vertex's coordinates are read at its corner.
     """
+    if XY is None:
+        X = np.stack([UV[c, 0] for c in FL], axis=1).astype(np.float64, copy=False)
+        Y = np.stack([UV[c, 1] for c in FL], axis=1).astype(np.float64, copy=False)
+        XY = X.reshape(-1), Y.reshape(-1)
+    Xf, Yf = XY
     A0, A1, A2 = (c[a] for c in FL)
     B0, B1, B2 = (c[b] for c in FL)
     e00, e01, e02 = A0 == B0, A0 == B1, A0 == B2
@@ -124,36 +157,37 @@ def _topology_disjoint(UV: np.ndarray, FL: tuple, sign: np.ndarray,
 
     e = np.flatnonzero(ns == 2)  # a shared edge u -> v (in A's order after A's third vertex)
     if len(e):
-        m0, m1 = mA0[e], mA1[e]
-        a0, a1, a2 = A0[e], A1[e], A2[e]
-        u = np.where(~m0, a1, np.where(~m1, a2, a0))
-        v = np.where(~m0, a2, np.where(~m1, a0, a1))
-        w = np.where(~mB0[e], B0[e], np.where(~mB1[e], B1[e], B2[e]))  # B's third vertex
-        U = UV[u]
-        uv, uw = UV[v] - U, UV[w] - U
+        ca = mA0[e].view(np.int8) + (mA1[e].view(np.int8) << 1)  # which of A's corners 0, 1 are shared
+        ae, be = 3 * a[e], 3 * b[e]
+        iu, iv = ae + _EDGE_U[ca], ae + _EDGE_V[ca]
+        iw = be + _EDGE_W[mB0[e].view(np.int8) + (mB1[e].view(np.int8) << 1)]  # B's third vertex, a corner of B
+        Ux, Uy = Xf[iu], Yf[iu]
+        uvx, uvy = Xf[iv] - Ux, Yf[iv] - Uy
+        uwx, uwy = Xf[iw] - Ux, Yf[iw] - Uy
         # A's third vertex lies on the side sign(A) of u -> v: B's must be on the other
-        c = sign[a[e]] * _cross(uv, uw)
-        out[e] = c <= _TOPO_EPS * _norm(uv) * _norm(uw)
+        c = sign[a[e]] * (uvx * uwy - uvy * uwx)
+        out[e] = c <= _TOPO_EPS * np.sqrt(uvx * uvx + uvy * uvy) * np.sqrt(uwx * uwx + uwy * uwy)
 
     s = np.flatnonzero(ns == 1)  # one shared vertex p
     if len(s):
-        def wedge(M0, M1, C0, C1, C2, sg):
-            """The apex and the two other vertices, counter-clockwise around it."""
-            p = np.where(M0, C0, np.where(M1, C1, C2))
-            nxt = np.where(M0, C1, np.where(M1, C2, C0))
-            prv = np.where(M0, C2, np.where(M1, C0, C1))
-            ccw = sg > 0
-            return p, np.where(ccw, nxt, prv), np.where(ccw, prv, nxt)
+        def wedge(M0, M1, sg, base):
+            """The apex's corner and the two other corners, counter-clockwise around it."""
+            code = M0.view(np.int8) + (M1.view(np.int8) << 1)
+            turn = code + ((sg > 0).view(np.int8) << 2)
+            return base + _APEX[code], base + _WEDGE_1[turn], base + _WEDGE_2[turn]
 
-        p, ia1, ia2 = wedge(mA0[s], mA1[s], A0[s], A1[s], A2[s], sign[a[s]])
-        _, ib1, ib2 = wedge(mB0[s], mB1[s], B0[s], B1[s], B2[s], sign[b[s]])
-        P = UV[p]
-        a1, a2, b1, b2 = UV[ia1] - P, UV[ia2] - P, UV[ib1] - P, UV[ib2] - P
-        la1, la2, lb1, lb2 = _norm(a1), _norm(a2), _norm(b1), _norm(b2)
-        c11, m11 = _cross(a1, b1), _TOPO_EPS * la1 * lb1
-        c12, m12 = _cross(a1, b2), _TOPO_EPS * la1 * lb2
-        c21, m21 = _cross(a2, b1), _TOPO_EPS * la2 * lb1
-        c22, m22 = _cross(a2, b2), _TOPO_EPS * la2 * lb2
+        sa, sb = a[s], b[s]
+        ip, ia1, ia2 = wedge(mA0[s], mA1[s], sign[sa], 3 * sa)
+        _, ib1, ib2 = wedge(mB0[s], mB1[s], sign[sb], 3 * sb)
+        Px, Py = Xf[ip], Yf[ip]
+        a1x, a1y, a2x, a2y = Xf[ia1] - Px, Yf[ia1] - Py, Xf[ia2] - Px, Yf[ia2] - Py
+        b1x, b1y, b2x, b2y = Xf[ib1] - Px, Yf[ib1] - Py, Xf[ib2] - Px, Yf[ib2] - Py
+        la1, la2 = np.sqrt(a1x * a1x + a1y * a1y), np.sqrt(a2x * a2x + a2y * a2y)
+        lb1, lb2 = np.sqrt(b1x * b1x + b1y * b1y), np.sqrt(b2x * b2x + b2y * b2y)
+        c11, m11 = a1x * b1y - a1y * b1x, _TOPO_EPS * la1 * lb1
+        c12, m12 = a1x * b2y - a1y * b2x, _TOPO_EPS * la1 * lb2
+        c21, m21 = a2x * b1y - a2y * b1x, _TOPO_EPS * la2 * lb1
+        c22, m22 = a2x * b2y - a2y * b2x, _TOPO_EPS * la2 * lb2
         out[s] = (((c11 <= m11) & (c12 <= m12))        # B right of the ray p -> a1, A left of it
                   | ((c21 >= -m21) & (c22 >= -m22))    # B left of p -> a2, A right of it
                   | ((c11 >= -m11) & (c21 >= -m21))    # A right of p -> b1, B left of it
@@ -210,8 +244,17 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, g
     bx0, bx1, by0, by1 = x0[tri], x1[tri], y0[tri], y1[tri]
     P = np.flatnonzero(follow > 0)
     buf_a, buf_b, size, d = [], [], 0, 1
+    few = max(_SWEEP_TAIL, E >> 5) if _SWEEP_TAIL >= 0 else -1  # -1: sweep to the end
+    last = False
     while len(P):
         Q = P + d
+        if len(P) <= few:  # the sweep's tail: the few entries left against all the rest of their cells at once
+            rest = follow[P] - d + 1
+            n_rest = int(rest.sum())
+            if n_rest <= max(1 << 16, 4 * E):
+                P = np.repeat(P, rest)
+                Q = P + d + (np.arange(n_rest) - np.repeat(np.cumsum(rest) - rest, rest))
+                last = True
         # sweep: Q starts at or right of P (in x0 order), so x-overlap is x0[Q] < x1[P];
         # once that fails it fails for every later Q of the cell
         live = bx0[Q] < bx1[P]
@@ -225,6 +268,8 @@ def _box_pairs(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray, g
             if size >= _BATCH:
                 yield np.concatenate(buf_a), np.concatenate(buf_b)
                 buf_a, buf_b, size = [], [], 0
+        if last:
+            break
         d += 1
         P = P[follow[P] >= d]
     if size:
@@ -245,6 +290,28 @@ def _corner_classes(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarra
     cls = np.empty(m, dtype=np.int64)
     cls[order] = np.cumsum(new) - 1
     return cls, order[new]
+
+
+def _all_distinct(X: np.ndarray, Y: np.ndarray) -> bool:
+    """Whether no two triangles of ``X, Y (m, 3)`` have bitwise-equal corners (in ``F``'s order), from a
+    hash of the corner bits: distinct hashes are distinct corners; any equal hashes answer False (then
+    :func:`_corner_classes` decides)."""
+    C = np.ascontiguousarray(np.concatenate([X, Y], axis=1)).view(np.uint64)
+    h = C[:, 0].copy()
+    for k in range(1, C.shape[1]):
+        h ^= h >> np.uint64(29)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h += C[:, k]
+    h ^= h >> np.uint64(31)
+    h.sort()
+    return not (h[1:] == h[:-1]).any()
+
+
+def _classes(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """:func:`_corner_classes`, or ``(None, None)`` when every triangle is its own class (nothing to share)."""
+    if _all_distinct(X, Y):
+        return None, None
+    return _corner_classes(X, Y)
 
 
 def _class_pairs(cls: np.ndarray, n_cls: int, a: np.ndarray, b: np.ndarray):
@@ -367,16 +434,16 @@ _STACKED = 0.5
 class _Triangles:
     """The live triangles of ``UV, F`` (positive UV area, finite) and what every test needs of them."""
 
-    def __init__(self, UV: np.ndarray, F: np.ndarray):
+    def __init__(self, UV: np.ndarray, F: np.ndarray, signed: np.ndarray | None = None):
         F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
         UV = np.asarray(UV)
-        signed = signed_areas_2d(UV, F)
+        signed = signed_areas_2d(UV, F) if signed is None else signed
         self.area = np.abs(signed)  # in the input's precision: which triangles are degenerate, the threshold
         UV = UV.astype(np.float64, copy=False)  # the geometry in float64
         live = np.flatnonzero((self.area > 0) & np.isfinite(self.area))
         FL = F[live]
         X, Y = UV[FL, 0], UV[FL, 1]
-        fin = np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)
+        fin = rows_all(np.isfinite(X)) & rows_all(np.isfinite(Y))
         if not fin.all():
             live, FL, X, Y = live[fin], FL[fin], X[fin], Y[fin]
         self.UV, self.live, self.FL, self.X, self.Y = UV, live, FL, X, Y
@@ -388,8 +455,10 @@ class _Triangles:
         self.x1 = np.maximum(np.maximum(X[:, 0], X[:, 1]), X[:, 2])
         self.y0 = np.minimum(np.minimum(Y[:, 0], Y[:, 1]), Y[:, 2])
         self.y1 = np.maximum(np.maximum(Y[:, 0], Y[:, 1]), Y[:, 2])
-        self.cols = tuple(np.ascontiguousarray(FL[:, k]) for k in range(3))
-        self.D = None  # separating-axis data of all triangles, made once many pairs need it
+        small = FL.max(initial=0) < 2 ** 31  # the indices are only compared: int32 halves what is read
+        self.cols = tuple(np.ascontiguousarray(FL[:, k], dtype=np.int32 if small else np.int64) for k in range(3))
+        self.XY = X.reshape(-1), Y.reshape(-1)  # corner coordinates, for the shared-index test
+        self.D = None  # separating-axis data of all triangles (as columns), made once many pairs need it
 
     @property
     def boxes(self):
@@ -398,11 +467,10 @@ class _Triangles:
     def separated(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         X, Y = self.X, self.Y
         if self.D is None and 4 * len(a) < len(X):
-            DA, DB = _sat_data(X[a], Y[a]), _sat_data(X[b], Y[b])
-        else:
-            self.D = _sat_data(X, Y) if self.D is None else self.D
-            DA, DB = self.D[a], self.D[b]
-        return _sat_separated(DA, DB, SAT_REL_TOL)
+            return _sat_separated(_sat_data(X[a], Y[a]), _sat_data(X[b], Y[b]), SAT_REL_TOL)
+        if self.D is None:
+            self.D = _sat_data(X, Y).T
+        return _sat_separated_at(self.D, a, self.D, b, SAT_REL_TOL)
 
     def measure(self, batches, rel_tol: float, g=None, nd=None, shared=None, cls=None, rep=None,
                 checked: bool = False):
@@ -425,12 +493,12 @@ class _Triangles:
                 a, b = a[k], b[k]
             # most candidates only touch along an edge/vertex; pairs without a common index never do
             if shared is None:
-                k = ~_topology_disjoint(self.UV, self.cols, self.sign, a, b)
+                k = ~_topology_disjoint(self.UV, self.cols, self.sign, a, b, self.XY)
             else:
                 k = np.ones(len(a), dtype=bool)
                 t = np.flatnonzero(shared[a] & shared[b])
                 if len(t):
-                    k[t] = ~_topology_disjoint(self.UV, self.cols, self.sign, a[t], b[t])
+                    k[t] = ~_topology_disjoint(self.UV, self.cols, self.sign, a[t], b[t], self.XY)
             if not checked:
                 a, b = a[k], b[k]
                 if len(a) == 0:
@@ -471,8 +539,8 @@ class _Triangles:
 
 
 def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL,
-                      group: np.ndarray | None = None,
-                      need: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      group: np.ndarray | None = None, need: np.ndarray | None = None,
+                      signed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs ``(i, j)``, ``i < j``, of UV triangles overlapping with positive area, and the areas.
 
     With ``group : (m,) int`` only pairs from different groups are returned
@@ -480,9 +548,10 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_RE
     ``need : (m,) bool`` only pairs with at least one needed triangle are measured (the
     islands a caller asks about, against everything else).
     Degenerate triangles (zero UV area) take part in no pair, nor do triangles with
-    non-finite UVs.  Pairs come sorted by ``(i, j)``; the areas are shapely's.
+    non-finite UVs.  Pairs come sorted by ``(i, j)``; the areas are shapely's.  ``signed``:
+    ``signed_areas_2d(UV, F)`` when the caller has it.
     """
-    T = _Triangles(UV, F)
+    T = _Triangles(UV, F, signed)
     if T.n < 2:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0)
@@ -491,7 +560,7 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_RE
     shared = None if g is None else _shared_vertex(T.FL, g)
     cls = rep = None
     if T.n > _SMALL:
-        cls, rep = _corner_classes(T.X, T.Y)
+        cls, rep = _classes(T.X, T.Y)
     stacked = rep is not None and len(rep) <= _STACKED * T.n
     if stacked:  # the separating-axis test is done on the classes, before the expansion to triangles
         batches = _stacked_pairs(*T.boxes, cls, rep, nd, T.separated)
@@ -512,7 +581,7 @@ def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,
     g = np.asarray(group)[T.live]
     cls = rep = None
     if T.n > _SMALL:
-        cls, rep = _corner_classes(T.X, T.Y)
+        cls, rep = _classes(T.X, T.Y)
     if T.n <= _SMALL:
         a, b = next(_small_pairs(*T.boxes))
         k = g[a] == g[b]

@@ -159,12 +159,14 @@ class _Layout:
     @cached_property
     def keys(self):
         from . import seams as S
-        Uf = np.where(np.isfinite(self.U), self.U, 0.0)  # the half-edge keys need finite UVs
+        U = self.U  # the half-edge keys need finite UVs
+        Uf = U if U.dtype == np.float64 and self.finite.all() else np.where(np.isfinite(U), U, 0.0)
         return S.halfedge_keys(self.surface.pos_id, Uf, uvid=self.uvid if self.finite.all() else None)
 
     @cached_property
     def finite(self) -> np.ndarray:
-        return np.isfinite(self.U).all(axis=(1, 2))
+        from ..geometry import rows_all
+        return rows_all(np.isfinite(self.U))
 
     @cached_property
     def uvid(self) -> np.ndarray:
@@ -180,14 +182,18 @@ class _Layout:
         return np.unique(np.asarray(self._given), return_inverse=True)[1].reshape(-1)  # dense 0..C-1
 
     @cached_property
-    def uv_areas(self) -> np.ndarray:
-        from . import overlap_metrics as O
-        return O.uv_areas(self.UV, self.FUV)
+    def signed_uv_areas(self) -> np.ndarray:
+        from ..geometry import signed_areas_2d
+        return signed_areas_2d(self.UV, self.FUV)
+
+    @cached_property
+    def uv_areas(self) -> np.ndarray:  # == overlap_metrics.uv_areas
+        return np.abs(self.signed_uv_areas)
 
     @cached_property
     def pairs(self):
         from . import overlap_metrics as O
-        return O.uv_overlap_pairs(self.UV, self.FUV)
+        return O.uv_overlap_pairs(self.UV, self.FUV, signed=self.signed_uv_areas)
 
 
 def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = DEFAULT_TEXELS,
@@ -252,7 +258,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     put("overlap_pct", lambda: O.overlap_pct(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
     put("overlap_stacked_pct", lambda: O.overlap_stacked_pct(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
     put("overlap_pct_within", lambda: O.overlap_pct_within(UV, FUV, L.islands, pairs=L.pairs, areas=L.uv_areas))
-    put("utilization", lambda: P.utilization(UV, FUV, pairs=L.pairs, areas=L.uv_areas))
+    put("utilization", lambda: P.utilization(UV, FUV, pairs=L.pairs, areas=L.uv_areas, corner_uv=L.U))
     put("fragments", lambda: S.fragments(L.islands))
     put("seam_length", lambda: S.seam_length(surface.X, *L.keys, area_total=float(area.sum())))
     if want & {"boundary_axis_alignment", "boundary_axis_alignment_uv", "rectangularity"}:

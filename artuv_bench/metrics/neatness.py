@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import corner_signed_areas_2d
+from ..geometry import corner_signed_areas_2d, rows_all
 from .definitions import AXIS_TOL_DEG
 from .seams import corner_uv_ids, first_index, halfedge_keys, uv_boundary
 
 
 def _finite(corner_uv: np.ndarray) -> np.ndarray:
-    return np.isfinite(corner_uv).all(axis=(1, 2))
+    return rows_all(np.isfinite(corner_uv))
 
 
 def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
@@ -50,21 +50,55 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
     # each chart's distinct UV points, sorted by chart (shapely wants grouped indices)
     uvid = (corner_uv_ids(T) if uvid is None or not ok.all() else uvid).reshape(-1)
     k = int(uvid.max()) + 1
-    key = np.unique(np.repeat(lab, 3) * k + uvid)
-    chart = key // k
     first = first_index(uvid, k)
+    lab3 = np.repeat(lab, 3)
+    dense = bool((first < len(uvid)).all())  # every id 0..k-1 used
+    own = lab3[first] if dense else None  # the chart of each UV point's first corner
+    if dense and (lab3 == own[uvid]).all():  # each UV point in one chart: its key once
+        key = np.sort(own * k + np.arange(k))
+    else:
+        key = np.unique(lab3 * k + uvid)
+    chart = key // k
     pts = T.reshape(-1, 2)[first[key % k]]
-    present, group = np.unique(chart, return_inverse=True)
+    present, group = _runs(chart)
     keep = _hull_candidates(pts, group, len(present))  # the rectangle depends on the hull only
-    env = shapely.oriented_envelope(shapely.multipoints(pts[keep], indices=group[keep]))
+    env = shapely.oriented_envelope(_multipoints(pts[keep], group[keep], len(present)))
     rect[present] = shapely.area(env)
     coords, idx = shapely.get_coordinates(env, return_index=True)
-    geom, start, count = np.unique(idx, return_index=True, return_counts=True)
+    geom, start = _runs(idx)[0], np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    count = np.diff(np.r_[start, len(idx)])
     d = np.zeros((len(geom), 2))
     two = count >= 2
     d[two] = coords[start[two] + 1] - coords[start[two]]
     angle[present[geom]] = np.arctan2(d[:, 1], d[:, 0])
     return angle, rect, uv_area
+
+
+def _runs(sorted_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(sorted_ids, return_inverse=True)`` of a sorted array, without the sort."""
+    new = np.empty(len(sorted_ids), dtype=bool)
+    new[:1] = True
+    new[1:] = sorted_ids[1:] != sorted_ids[:-1]
+    return sorted_ids[new], np.cumsum(new) - 1
+
+
+def _multipoints(pts: np.ndarray, group: np.ndarray, n: int):
+    """``shapely.multipoints(pts, indices=group)`` for ``group`` sorted, ``0..n-1`` all present (the same
+    geometries), built from well-known binary: no shapely point object per point."""
+    import shapely
+
+    rec = np.empty(len(pts), dtype=[("order", "u1"), ("type", "<u4"), ("x", "<f8"), ("y", "<f8")])
+    rec["order"], rec["type"], rec["x"], rec["y"] = 1, 1, pts[:, 0], pts[:, 1]  # little-endian points
+    body = rec.tobytes()
+    count = np.bincount(group, minlength=n)
+    head = np.empty(n, dtype=[("order", "u1"), ("type", "<u4"), ("n", "<u4")])
+    head["order"], head["type"], head["n"] = 1, 4, count  # little-endian multipoints of `count` points
+    hb, size = head.tobytes(), rec.itemsize
+    ends = (np.cumsum(count) * size).tolist()
+    starts = [0] + ends[:-1]
+    wkb = np.empty(n, dtype=object)
+    wkb[:] = [hb[9 * g: 9 * g + 9] + body[s: e] for g, (s, e) in enumerate(zip(starts, ends))]
+    return shapely.from_wkb(wkb)
 
 
 #: relative margin of :func:`_hull_candidates`: a point closer than this (times the chart's squared
@@ -74,8 +108,8 @@ _HULL_MARGIN = 1e-9
 
 def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
     """``(p,) bool``: the points of ``pts : (p, 2)`` (grouped by ``group : (p,)`` sorted, ``0..n-1``) that may lie
-    on their group's convex hull: all but those strictly inside the quadrilateral of the group's extreme
-    points in x and y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull."""
+    on their group's convex hull: all but those strictly inside the octagon of the group's extreme points
+    in x, y, x + y and x - y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull."""
     x, y = pts[:, 0], pts[:, 1]
     start = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
 
@@ -85,15 +119,22 @@ def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
         g = group[idx]
         return pts[idx[np.r_[True, g[1:] != g[:-1]]]]
 
-    quad = [extreme(x, np.minimum), extreme(y, np.minimum), extreme(x, np.maximum), extreme(y, np.maximum)]
+    s, d = x + y, x - y
+    # counter-clockwise (the directions each point is extreme in turn by 45 degrees): left, bottom-left,
+    # bottom, bottom-right, right, top-right, top, top-left
+    octagon = [extreme(x, np.minimum), extreme(s, np.minimum), extreme(y, np.minimum), extreme(d, np.maximum),
+               extreme(x, np.maximum), extreme(s, np.maximum), extreme(y, np.maximum), extreme(d, np.minimum)]
     span = np.maximum(np.maximum.reduceat(x, start) - np.minimum.reduceat(x, start),
                       np.maximum.reduceat(y, start) - np.minimum.reduceat(y, start))
     tol = (_HULL_MARGIN * span * span)[group]
     inside = np.ones(len(pts), dtype=bool)
-    for a, b in zip(quad, quad[1:] + quad[:1]):  # counter-clockwise: left, bottom, right, top
+    sides = np.zeros(len(pts), dtype=np.int8)
+    for a, b in zip(octagon, octagon[1:] + octagon[:1]):
         A, B = a[group], b[group]
-        inside &= (B[:, 0] - A[:, 0]) * (y - A[:, 1]) - (B[:, 1] - A[:, 1]) * (x - A[:, 0]) > tol
-    return ~inside
+        same = (A[:, 0] == B[:, 0]) & (A[:, 1] == B[:, 1])  # two extremes at one point: no side there
+        inside &= same | ((B[:, 0] - A[:, 0]) * (y - A[:, 1]) - (B[:, 1] - A[:, 1]) * (x - A[:, 0]) > tol)
+        sides += ~same
+    return ~(inside & (sides > 0))  # a group whose extremes are all one point has no inside
 
 
 def _chart_mean(value: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> float:
@@ -116,17 +157,19 @@ def rectangularity(corner_uv: np.ndarray, labels: np.ndarray, rects: tuple | Non
 def boundary_edges(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
                    keys: tuple | None = None) -> tuple[np.ndarray, ...]:
     """The UV boundary half-edges of every chart, what :func:`boundary_axis_alignment` measures
-    whatever the reference directions: ``(chart (3m,) int64, boundary (3m,) bool, phi (3m,),
-    length (3m,))``, half-edge ``3 f + e`` being edge ``e`` of face ``f`` (``phi``: its UV
-    direction in radians).  Arguments as :func:`boundary_axis_alignment`'s.
+    whatever the reference directions: ``(chart (b,) int64, phi (b,), length (b,))`` of each
+    boundary half-edge in half-edge order (``3 f + e`` being edge ``e`` of face ``f``; ``phi``: its
+    UV direction in radians).  Arguments as :func:`boundary_axis_alignment`'s.
     """
     labels = np.asarray(labels, dtype=np.int64)
     ok = _finite(corner_uv)
-    cuv = np.where(ok[:, None, None], corner_uv, 0.0)
+    all_ok = corner_uv.dtype == np.float64 and ok.all()
+    cuv = corner_uv if all_ok else np.where(ok[:, None, None], corner_uv, 0.0)  # (the same values)
     _, edgeuv = halfedge_keys(pos_id, cuv) if keys is None else keys
-    boundary = uv_boundary(edgeuv) & np.repeat(ok, 3)
-    d = (cuv[:, [1, 2, 0]] - cuv).reshape(-1, 2)
-    return np.repeat(labels, 3), boundary, np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
+    h = np.flatnonzero(uv_boundary(edgeuv) & np.repeat(ok, 3))
+    f, e = h // 3, h % 3
+    d = cuv[f, (e + 1) % 3] - cuv[f, e]
+    return labels[f], np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
 
 
 def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: np.ndarray, *,
@@ -145,13 +188,14 @@ def boundary_axis_alignment(pos_id: np.ndarray, corner_uv: np.ndarray, labels: n
     if not ok.any():
         return float("nan")
     angle, rect, uv_area = chart_rectangles(corner_uv, labels) if rects is None else rects
-    chart, boundary, phi, length = boundary_edges(pos_id, corner_uv, labels, keys=keys) if edges is None else edges
+    chart, phi, length = boundary_edges(pos_id, corner_uv, labels, keys=keys) if edges is None else edges
     half = np.pi / 2
     delta = np.mod(phi - angle[chart], half)
     aligned = np.minimum(delta, half - delta) <= np.deg2rad(tol_deg)
     C = len(angle)
-    total = np.bincount(chart, np.where(boundary, length, 0.0), minlength=C)
-    good = np.bincount(chart, np.where(boundary & aligned, length, 0.0), minlength=C)
+    # per chart, the sums over its boundary half-edges in half-edge order (the other half-edges would add 0.0)
+    total = np.bincount(chart, length, minlength=C)
+    good = np.bincount(chart, np.where(aligned, length, 0.0), minlength=C)
     live = (total > 0) & (rect > 0) & (uv_area > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = good / total

@@ -57,13 +57,17 @@ def flipped_pct_raw(det: np.ndarray, valid: np.ndarray, degenerate: np.ndarray) 
     return 100.0 * (valid & ~degenerate & (det < 0)).sum() / n if n else float("nan")
 
 
-def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL) -> Pairs:
+def uv_overlap_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_REL_TOL,
+                     signed: np.ndarray | None = None) -> Pairs:
     """Overlapping UV triangle pairs ``(i, j, area)`` of ``UV : (k, 2)``, ``F : (m, 3)`` (face ids into ``F``).
 
-    :func:`artuv_bench.geometry.overlap.overlapping_pairs` on the faces with finite UVs.
+    :func:`artuv_bench.geometry.overlap.overlapping_pairs` on the faces with finite UVs.  ``signed``:
+    ``signed_areas_2d(UV, F)`` when the caller has it.
     """
     from ..geometry.overlap import overlapping_pairs
 
+    if np.isfinite(UV).all():  # every face is finite: nothing to leave out
+        return overlapping_pairs(UV, F, rel_tol, signed=signed)
     ok = np.flatnonzero(np.isfinite(UV[F]).all(axis=(1, 2)))
     i, j, a = overlapping_pairs(UV, F[ok], rel_tol)
     return ok[i], ok[j], a
@@ -79,16 +83,18 @@ def _total_uv_area(UV, F, areas: np.ndarray | None = None) -> float:
     return float(s[np.isfinite(s)].sum())
 
 
-def robust_union(geoms, extent: float):
+def robust_union(geoms, extent):
     """``shapely.union_all(geoms)``; where GEOS's exact noding fails on near-degenerate input (a
     ``TopologyException``, seen on layouts of many stacked charts) the union is formed again with snap
-    rounding on a grid of ``UNION_GRID_REL * extent``, which moves vertices by at most that much."""
+    rounding on a grid of ``UNION_GRID_REL * extent``, which moves vertices by at most that much.
+    ``extent``: a float, or a function giving it (called only then)."""
     import shapely
     from shapely.errors import GEOSException
 
     try:
         return shapely.union_all(geoms)
     except GEOSException:
+        extent = extent() if callable(extent) else extent
         return shapely.union_all(geoms, grid_size=max(extent, 1e-300) * UNION_GRID_REL)
 
 
@@ -118,10 +124,8 @@ def overlap_pct(UV: np.ndarray, F: np.ndarray, pairs: Pairs | None = None, areas
         return 0.0
     involved = np.unique(np.r_[i, j])
     tris = shapely.polygons(UV[F[involved]])
-    where = {f: k for k, f in enumerate(involved)}
-    ii = np.fromiter((where[f] for f in i), dtype=np.int64, count=len(i))
-    jj = np.fromiter((where[f] for f in j), dtype=np.int64, count=len(j))
-    extent = _extent(UV)
+    ii, jj = np.searchsorted(involved, i), np.searchsorted(involved, j)  # positions in `involved`
+    extent = lambda: _extent(UV)  # noqa: E731  (only where a union needs the retry)
     twice = float(robust_union(shapely.intersection(tris[ii], tris[jj]), extent).area)
     others = np.ones(len(F), dtype=bool)
     others[involved] = False
