@@ -13,6 +13,7 @@ from ..geometry.align import align, box_angle, quarter_turn_nearest
 from ..geometry.jit import kernel
 from ..geometry.render import draw_spans, frame, layout_spans, render_layouts
 
+
 def ssim_kernel():
     """The compiled :func:`~artuv_bench.metrics.ssim_kernel.ssim_maps`, or ``None`` (numba missing or
     unusable, or switched off by ``ARTUV_BENCH_NUMBA=0``: :mod:`artuv_bench.geometry.jit`): then
@@ -23,12 +24,12 @@ def ssim_kernel():
 def ssim_maps(X: np.ndarray, Y: np.ndarray, win_size: int, data_range: float) -> np.ndarray:
     """``np.stack([_ssim_map(x, y, win_size, data_range) for x, y in zip(X, Y)])`` for float64 stacks
     ``X, Y (p, h, w)``: by the compiled kernel when there is one (:func:`ssim_kernel`), bit for bit."""
-    kernel = ssim_kernel()
-    if kernel is None or X.dtype != np.float64 or Y.dtype != np.float64 or min(X.shape[1:], default=0) < 1:
+    compiled = ssim_kernel()
+    if compiled is None or X.dtype != np.float64 or Y.dtype != np.float64 or min(X.shape[1:], default=0) < 1:
         return np.stack([_ssim_map(np.ascontiguousarray(x), np.ascontiguousarray(y), win_size, data_range)
                          for x, y in zip(X, Y)]) if len(X) else np.empty(X.shape)
     S = np.empty(X.shape)
-    kernel(X, Y, int(win_size), (0.01 * data_range) ** 2, (0.03 * data_range) ** 2, S)
+    compiled(X, Y, int(win_size), (0.01 * data_range) ** 2, (0.03 * data_range) ** 2, S)
     return S
 
 
