@@ -221,3 +221,32 @@ def test_shard_frames_are_each_charts_own_and_give_the_same_energy_bits():
         for e in (sd_energy(V, F, uv, fr), sd_energy(V, F, uv)):
             assert np.float64(e).tobytes() == np.float64(old).tobytes()
     assert shard_frames([]) == []
+
+
+def test_sd_energies_of_many_charts_are_each_charts_sd_energy_bit_for_bit():
+    """Stacked per-face arithmetic, per-chart sums: the same bits as one chart at a time, also for a
+    chart with a flat UV face (inf), one whose faces are all 3D-degenerate (nan) and a mirrored one."""
+    from artuv_bench.curate.unwrap import shard_frames
+    from artuv_bench.solvers import sd_energies, sd_energy
+
+    rng = np.random.default_rng(8)
+    charts, uvs = [], []
+    for k in range(15):
+        n = int(rng.integers(3, 40))
+        V = rng.normal(0, 10.0 ** rng.integers(-2, 3), (n, 3))
+        F = rng.integers(0, n, (int(rng.integers(1, 50)), 3))
+        uv = rng.normal(0, 1, (n, 2))
+        if k == 2:
+            uv[F[0, 1]] = uv[F[0, 0]]  # a flat UV face: inf
+        if k == 4:
+            V[:] = V[0]  # every face degenerate in 3D: nan
+        if k == 6:
+            uv = uv * [-1, 1]
+        charts.append((V, F))
+        uvs.append(uv)
+    frames = shard_frames(charts)
+    got = sd_energies(charts, uvs, frames)
+    want = [sd_energy(V, F, uv) for (V, F), uv in zip(charts, uvs)]
+    assert [np.float64(g).tobytes() for g in got] == [np.float64(w).tobytes() for w in want]
+    assert np.isinf(got[2]) and np.isnan(got[4]) and np.isfinite(got[0])
+    assert sd_energies([], [], []) == []

@@ -21,7 +21,7 @@ import time
 import numpy as np
 import pyarrow as pa
 
-from ..solvers import NotConverged, UnwrapError, unwrap_chart, unwrap_charts
+from ..solvers import ChartUV, NotConverged, UnwrapError, sd_energies, sd_energy, unwrap_chart, unwrap_charts
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 
 BATCH_SCHEMA = pa.schema([
@@ -52,18 +52,38 @@ class Unwrap(Stage):
         records = split[split["island_id"].isin(keep)].to_dict("records")
         if c.get("batch") and c["backend"] == "blender" and records:
             return self._batched(records, c)
-        rows, timings = [], []
         charts = [island_arrays(r)[:2] for r in records]
-        for r, (V, F), frames in zip(records, charts, shard_frames(charts)):
+        frames = shard_frames(charts)
+        defer = c["tolerance"] <= 0  # one round: the energies are only recorded, so all are computed at once
+        results, seconds = [], []
+        for (V, F), fr in zip(charts, frames):
             t0 = time.perf_counter()
             try:
                 res = unwrap_chart(V, F, c["backend"], c["iterations"], c["tolerance"], c["first_round"],
-                                   frames=frames)
+                                   frames=fr, defer_energy=defer)
             except Exception as exc:  # an UnwrapError, or a solver crash that must not stop the shard
                 res = exc
+            results.append(res)
+            seconds.append(time.perf_counter() - t0)
+        if defer:
+            t0 = time.perf_counter()
+            done = [i for i, res in enumerate(results) if isinstance(res, ChartUV)]
+            stacked = [i for i in done if frames[i] is not None]
+            energies = dict(zip(stacked, sd_energies([charts[i] for i in stacked], [results[i].uv for i in stacked],
+                                                     [frames[i] for i in stacked])))
+            for i in done:
+                e = energies[i] if i in energies else sd_energy(*charts[i], results[i].uv)
+                results[i].energy = e
+                results[i].rounds = [(results[i].iterations, e)]
+            faces = sum(len(charts[i][1]) for i in done) or 1
+            share = time.perf_counter() - t0
+            for i in done:  # the energies' time, shared by faces
+                seconds[i] += share * len(charts[i][1]) / faces
+        rows, timings = [], []
+        for r, res, secs in zip(records, results, seconds):
             row, call = _row(r, c["backend"], res)
             rows.append(row)
-            timings.append({"row_id": r["island_id"], "seconds": time.perf_counter() - t0, "call_seconds": call})
+            timings.append({"row_id": r["island_id"], "seconds": secs, "call_seconds": call})
         return StageResult(rows, timings)
 
     def _batched(self, records, c):

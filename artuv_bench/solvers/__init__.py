@@ -80,6 +80,38 @@ def sd_energy(V: np.ndarray, F: np.ndarray, uv: np.ndarray, frames: tuple | None
     return 2.0 * np.sqrt(A * B) / float(a.sum())
 
 
+def sd_energies(charts: list, uvs: list, frames: list) -> list[float]:
+    """``[sd_energy(V, F, uv, fr) for (V, F), uv, fr in zip(charts, uvs, frames)]``, bit for bit, with
+    the per-face arithmetic done once over all the charts' faces (every value of it is per face) and
+    only the sums per chart, over the same values in the same order."""
+    from ..metrics.jacobian import face_jacobians, singular_values
+
+    if not charts:
+        return []
+    U = np.concatenate([uv[F] for (_V, F), uv in zip(charts, uvs)])
+    fr = tuple(np.concatenate(parts) for parts in zip(*frames))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        J, valid = face_jacobians(None, U, fr)
+        s1, s2, _ = singular_values(J)
+        a = 0.5 * fr[3]
+        up = a * (s1 ** 2 + s2 ** 2)
+        down = a * (s1 ** -2.0 + s2 ** -2.0)
+    out, lo = [], 0
+    for (_V, F) in charts:
+        hi = lo + len(F)
+        v = valid[lo:hi]
+        ai = a[lo:hi][v]
+        if not len(ai) or ai.sum() <= 0:
+            out.append(float("nan"))
+        elif (s2[lo:hi][v] <= 0).any():
+            out.append(float("inf"))
+        else:
+            A, B = float(up[lo:hi][v].sum()), float(down[lo:hi][v].sum())
+            out.append(2.0 * np.sqrt(A * B) / float(ai.sum()))
+        lo = hi
+    return out
+
+
 def check_uv(uv: np.ndarray, F: np.ndarray, backend: str) -> np.ndarray:
     """Refuse results that are not a layout: NaN/Inf, collapsed, or every face flat."""
     if not np.isfinite(uv).all():
@@ -113,11 +145,14 @@ def relative_change(before: float, after: float) -> float:
 
 
 def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterations: int = 10,
-                 tolerance: float = 0.0, first_round: int = 10, frames: tuple | None = None) -> ChartUV:
+                 tolerance: float = 0.0, first_round: int = 10, frames: tuple | None = None,
+                 defer_energy: bool = False) -> ChartUV:
     """Parameterize one disk-topology chart ``V (n,3)``, ``F (m,3)`` (module docstring: convergence).
 
     ``frames``: :func:`~artuv_bench.metrics.jacobian.triangle_frames` of ``V[F]`` when the caller has
-    it (the curation computes a shard's in one call); each round's energy reuses it."""
+    it (the curation computes a shard's in one call); each round's energy reuses it.
+    ``defer_energy``: with a single round (``tolerance <= 0``) no energy is needed to stop, so none is
+    computed (``energy`` NaN); the caller computes many at once (:func:`sd_energies`)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown unwrap backend {backend!r}; choose from {BACKENDS}")
     if frames is None:
@@ -134,7 +169,7 @@ def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterati
     for k, (uv, s) in rounds:
         secs += s
         uv = check_uv(uv, F, backend)
-        energy = sd_energy(V, F, uv, frames)
+        energy = float("nan") if defer_energy and len(plan) == 1 else sd_energy(V, F, uv, frames)
         change = relative_change(history[-1][1], energy) if history else float("nan")
         history.append((k, energy))
         res = ChartUV(uv, secs, k, energy, change, bool(tolerance > 0 and change <= tolerance), list(history))
