@@ -204,9 +204,6 @@ def render_layouts(UV: np.ndarray, F: np.ndarray, resolution: int, styles=STYLES
     layout are found once (:func:`layout_spans`; :func:`spans` treats each triangle on its own) and
     drawn in each style (:func:`draw_spans`).
     """
-    for st in styles:
-        if st not in STYLES:
-            raise ValueError(f"unknown render style {st!r}; choose from {STYLES}")
     sp = layout_spans(UV, F, resolution, origin=origin, scale=scale)
     return draw_spans(sp, len(UV), F, styles, window=(0, resolution, 0, resolution), V=V, colours=colours)
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..geometry.align import align, box_angle, quarter_turn_nearest
 from ..geometry.jit import kernel
-from ..geometry.render import draw_spans, frame, layout_spans, render_layouts
+from ..geometry.render import draw_spans, frame, layout_spans
 
 
 def ssim_kernel():
@@ -117,19 +117,15 @@ def structural_similarity(im1: np.ndarray, im2: np.ndarray, *, data_range: float
     drawn = im1 != 0
     drawn |= im2 != 0
     rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
-    S = np.ones(im1.shape)
-    if len(rows):
-        H, W = im1.shape
-        y0, y1 = max(rows[0] - pad - 1, 0), min(rows[-1] + pad + 2, H)
-        x0, x1 = max(cols[0] - pad - 1, 0), min(cols[-1] + pad + 2, W)
-        if y1 - y0 < win_size or x1 - x0 < win_size:
-            return reference()
-        box = ssim_maps(im1[None, y0:y1, x0:x1], im2[None, y0:y1, x0:x1], win_size, data_range)[0]
-        S[y0:y1, x0:x1] = box
-        S[y1:, x0:x1] = box[-1]
-        S[y0:y1, x1:] = box[:, -1:]
-        S[y1:, x1:] = box[-1, -1]
-    return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
+    if not len(rows):  # nothing drawn: the map is all ones
+        S = np.ones(im1.shape)
+        return S[pad:S.shape[0] - pad, pad:S.shape[1] - pad].mean(dtype=np.float64)  # as crop(S, pad).mean(...)
+    window = _grown_box(rows[0], rows[-1], cols[0], cols[-1], im1.shape, win_size)
+    if window is None:
+        return reference()
+    y0, y1, x0, x1 = window
+    box = ssim_maps(im1[None, y0:y1, x0:x1], im2[None, y0:y1, x0:x1], win_size, data_range)
+    return _box_means(box, im1.shape, window, pad)[0]
 
 
 def structural_similarities(pairs, *, data_range: float, win_size: int = 7) -> list:
@@ -156,14 +152,27 @@ def structural_similarities(pairs, *, data_range: float, win_size: int = 7) -> l
     rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
     if not len(rows):
         return one_by_one()
-    H, W = shape
-    y0, y1 = max(rows[0] - pad - 1, 0), min(rows[-1] + pad + 2, H)
-    x0, x1 = max(cols[0] - pad - 1, 0), min(cols[-1] + pad + 2, W)
-    if y1 - y0 < win_size or x1 - x0 < win_size:
+    window = _grown_box(rows[0], rows[-1], cols[0], cols[-1], shape, win_size)
+    if window is None:
         return one_by_one()
+    y0, y1, x0, x1 = window
     boxes = ssim_maps(np.stack([a[y0:y1, x0:x1] for a, _ in pairs]), np.stack([b[y0:y1, x0:x1] for _, b in pairs]),
                       win_size, data_range)
-    return _box_means(boxes, shape, (y0, y1, x0, x1), pad)
+    return _box_means(boxes, shape, window, pad)
+
+
+def _grown_box(top: int, bottom: int, left: int, right: int, shape: tuple[int, int],
+               win_size: int) -> tuple[int, int, int, int] | None:
+    """The box of the drawn pixels (rows ``top..bottom``, columns ``left..right``, inclusive) grown by
+    ``win_size // 2 + 1`` and clipped to the image, as ``(y0, y1, x0, x1)``; ``None`` when it is
+    narrower than the window (no room for the box argument of :func:`structural_similarity`)."""
+    pad = (win_size - 1) // 2
+    H, W = shape
+    y0, y1 = max(int(top) - pad - 1, 0), min(int(bottom) + pad + 2, H)
+    x0, x1 = max(int(left) - pad - 1, 0), min(int(right) + pad + 2, W)
+    if y1 - y0 < win_size or x1 - x0 < win_size:
+        return None
+    return y0, y1, x0, x1
 
 
 def _box_means(boxes: np.ndarray, shape: tuple[int, int], window: tuple[int, int, int, int], pad: int) -> list:
@@ -191,14 +200,9 @@ def _span_window(layout_span, resolution: int, win_size: int) -> tuple[int, int,
     every layout, grown by ``win_size // 2 + 1`` and clipped to the image; ``None`` when nothing is
     covered or the box is narrower than the window (then the full images are scored)."""
     _layout, _face, row, c0, c1 = layout_span
-    if not len(row):
+    if not len(row) or resolution < win_size:
         return None
-    pad = (win_size - 1) // 2
-    y0, y1 = max(int(row.min()) - pad - 1, 0), min(int(row.max()) + pad + 2, resolution)
-    x0, x1 = max(int(c0.min()) - pad - 1, 0), min(int(c1.max()) + pad + 2, resolution)
-    if y1 - y0 < win_size or x1 - x0 < win_size or resolution < win_size:
-        return None
-    return y0, y1, x0, x1
+    return _grown_box(row.min(), row.max(), c0.min(), c1.max(), (resolution, resolution), win_size)
 
 
 ALIGNMENTS = ("none", "box", "translate_scale", "quarter", "axis", "rotate", "affine")
@@ -300,10 +304,11 @@ def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: n
     layouts with the same ``allow_reflection``, when the caller scores them under several alignments;
     ``colours``: the normals style's face colours, ``face_normals(V, F) * 0.5 + 0.5``, when the caller has them.
 
-    Both layouts, in every style asked for, are rasterised once (:func:`~artuv_bench.geometry.render.
-    render_layouts`) and all SSIMs computed together (:func:`structural_similarities`); the values are
-    those of rendering each layout and style with ``render_uv`` and scoring each with
-    :func:`structural_similarity`, bit for bit.
+    Both layouts are rasterised once (:func:`~artuv_bench.geometry.render.layout_spans`); every style is
+    drawn only inside :func:`structural_similarities`' box around the covered pixels
+    (:func:`~artuv_bench.geometry.render.draw_spans`) and every SSIM map computed there
+    (:func:`ssim_maps`); the values are those of rendering each layout and style with ``render_uv``
+    and scoring each with :func:`structural_similarity`, bit for bit.
     """
     if style not in SCORE_STYLES:
         raise ValueError(f"unknown score style {style!r}; choose from {SCORE_STYLES}")
@@ -319,7 +324,7 @@ def ssim_score(V: np.ndarray, F: np.ndarray, uv_artist: np.ndarray, uv_unwrap: n
     sp = layout_spans(UV, F, resolution, origin=origin, scale=scale)
     window = _span_window(sp, resolution, _WIN)
     if window is None:  # nothing drawn, or no room for the box: the full images, scored one by one
-        images = render_layouts(UV, F, resolution, styles, V=V, origin=origin, scale=scale, colours=colours)
+        images = draw_spans(sp, 2, F, styles, window=(0, resolution, 0, resolution), V=V, colours=colours)
         pairs = []
         for st in styles:
             a, b = images[st]
