@@ -184,13 +184,29 @@ def test_blender_couples_the_charts_of_one_call(data):
     assert abs(res[0].energy - one.energy) > 1e-4 * one.energy
 
 
+def _energy_as_it_was(V, F, uv):
+    """sd_energy as f21c14c computed it, one chart at a time (areas from triangle_areas_3d)."""
+    from artuv_bench.geometry import triangle_areas_3d
+    from artuv_bench.metrics.jacobian import face_jacobians, singular_values
+
+    J, valid = face_jacobians(V[F], uv[F])
+    s1, s2, _ = singular_values(J)
+    a = triangle_areas_3d(V, F)[valid]
+    s1, s2 = s1[valid], s2[valid]
+    if not len(a) or a.sum() <= 0:
+        return float("nan")
+    if (s2 <= 0).any():
+        return float("inf")
+    return (2.0 * np.sqrt(float((a * (s1 ** 2 + s2 ** 2)).sum()) * float((a * (s1 ** -2.0 + s2 ** -2.0)).sum()))
+            / float(a.sum()))
+
+
 def test_shard_frames_are_each_charts_own_and_give_the_same_energy_bits():
     """The shard's 3D frames in one call, cut per chart: each chart's triangle_frames bit for bit (a
     chart whose corners cannot be gathered gets None), and sd_energy with them is sd_energy without,
     which is the energy from triangle_areas_3d's areas."""
     from artuv_bench.curate.unwrap import shard_frames
-    from artuv_bench.geometry import triangle_areas_3d
-    from artuv_bench.metrics.jacobian import face_jacobians, singular_values, triangle_frames
+    from artuv_bench.metrics.jacobian import triangle_frames
     from artuv_bench.solvers import sd_energy
 
     rng = np.random.default_rng(5)
@@ -211,13 +227,7 @@ def test_shard_frames_are_each_charts_own_and_give_the_same_energy_bits():
         want = triangle_frames(V[F])
         assert all(a.tobytes() == b.tobytes() for a, b in zip(fr, want))
         uv = rng.normal(0, 1, (len(V), 2))
-        J, valid = face_jacobians(V[F], uv[F])
-        s1, s2, _ = singular_values(J)
-        a = triangle_areas_3d(V, F)[valid]
-        s1, s2 = s1[valid], s2[valid]
-        old = (float("nan") if not len(a) or a.sum() <= 0 else float("inf") if (s2 <= 0).any() else
-               2.0 * np.sqrt(float((a * (s1 ** 2 + s2 ** 2)).sum()) * float((a * (s1 ** -2.0 + s2 ** -2.0)).sum()))
-               / float(a.sum()))
+        old = _energy_as_it_was(V, F, uv)
         for e in (sd_energy(V, F, uv, fr), sd_energy(V, F, uv)):
             assert np.float64(e).tobytes() == np.float64(old).tobytes()
     assert shard_frames([]) == []
@@ -227,7 +237,7 @@ def test_sd_energies_of_many_charts_are_each_charts_sd_energy_bit_for_bit():
     """Stacked per-face arithmetic, per-chart sums: the same bits as one chart at a time, also for a
     chart with a flat UV face (inf), one whose faces are all 3D-degenerate (nan) and a mirrored one."""
     from artuv_bench.curate.unwrap import shard_frames
-    from artuv_bench.solvers import sd_energies, sd_energy
+    from artuv_bench.solvers import sd_energies
 
     rng = np.random.default_rng(8)
     charts, uvs = [], []
@@ -246,7 +256,7 @@ def test_sd_energies_of_many_charts_are_each_charts_sd_energy_bit_for_bit():
         uvs.append(uv)
     frames = shard_frames(charts)
     got = sd_energies(charts, uvs, frames)
-    want = [sd_energy(V, F, uv) for (V, F), uv in zip(charts, uvs)]
+    want = [_energy_as_it_was(V, F, uv) for (V, F), uv in zip(charts, uvs)]
     assert [np.float64(g).tobytes() for g in got] == [np.float64(w).tobytes() for w in want]
     assert np.isinf(got[2]) and np.isnan(got[4]) and np.isfinite(got[0])
     assert sd_energies([], [], []) == []

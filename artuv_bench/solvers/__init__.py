@@ -63,21 +63,9 @@ def sd_energy(V: np.ndarray, F: np.ndarray, uv: np.ndarray, frames: tuple | None
     ``frames``: :func:`~artuv_bench.metrics.jacobian.triangle_frames` of ``V[F]`` (the 3D half, the
     same for every layout of the chart), when the caller has it; the value is the same bits.
     """
-    from ..metrics.jacobian import face_jacobians, singular_values, triangle_frames
+    from ..metrics.jacobian import triangle_frames
 
-    if frames is None:
-        frames = triangle_frames(V[F])
-    J, valid = face_jacobians(None, uv[F], frames)
-    s1, s2, _ = singular_values(J)
-    a = (0.5 * frames[3])[valid]  # triangle_areas_3d(V, F): half the same cross product's norm
-    s1, s2 = s1[valid], s2[valid]
-    if not len(a) or a.sum() <= 0:
-        return float("nan")
-    if (s2 <= 0).any():
-        return float("inf")
-    A = float((a * (s1 ** 2 + s2 ** 2)).sum())
-    B = float((a * (s1 ** -2.0 + s2 ** -2.0)).sum())
-    return 2.0 * np.sqrt(A * B) / float(a.sum())
+    return sd_energies([(V, F)], [uv], [triangle_frames(V[F]) if frames is None else frames])[0]
 
 
 def sd_energies(charts: list, uvs: list, frames: list) -> list[float]:
@@ -155,9 +143,6 @@ def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterati
     computed (``energy`` NaN); the caller computes many at once (:func:`sd_energies`)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown unwrap backend {backend!r}; choose from {BACKENDS}")
-    if frames is None:
-        from ..metrics.jacobian import triangle_frames
-        frames = triangle_frames(V[F])
     plan = schedule(iterations, tolerance, first_round)
     if backend == "blender":  # lazily, round by round: a converged chart stops the solves
         from .blender import minimum_stretch
@@ -169,7 +154,13 @@ def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterati
     for k, (uv, s) in rounds:
         secs += s
         uv = check_uv(uv, F, backend)
-        energy = float("nan") if defer_energy and len(plan) == 1 else sd_energy(V, F, uv, frames)
+        if defer_energy and len(plan) == 1:
+            energy = float("nan")
+        else:
+            if frames is None:  # computed once, for every round
+                from ..metrics.jacobian import triangle_frames
+                frames = triangle_frames(V[F])
+            energy = sd_energy(V, F, uv, frames)
         change = relative_change(history[-1][1], energy) if history else float("nan")
         history.append((k, energy))
         res = ChartUV(uv, secs, k, energy, change, bool(tolerance > 0 and change <= tolerance), list(history))
