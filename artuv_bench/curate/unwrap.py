@@ -21,7 +21,7 @@ import time
 import numpy as np
 import pyarrow as pa
 
-from ..solvers import ChartUV, NotConverged, UnwrapError, sd_energies, sd_energy, unwrap_chart, unwrap_charts
+from ..solvers import ChartUV, NotConverged, UnwrapError, sd_energies, unwrap_chart, unwrap_charts
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 
 BATCH_SCHEMA = pa.schema([
@@ -60,19 +60,17 @@ class Unwrap(Stage):
             t0 = time.perf_counter()
             try:
                 res = unwrap_chart(V, F, c["backend"], c["iterations"], c["tolerance"], c["first_round"],
-                                   frames=fr, defer_energy=defer)
+                                   frames=fr, defer_energy=defer and fr is not None)
             except Exception as exc:  # an UnwrapError, or a solver crash that must not stop the shard
                 res = exc
             results.append(res)
             seconds.append(time.perf_counter() - t0)
         if defer:
             t0 = time.perf_counter()
-            done = [i for i, res in enumerate(results) if isinstance(res, ChartUV)]
-            stacked = [i for i in done if frames[i] is not None]
-            energies = dict(zip(stacked, sd_energies([charts[i] for i in stacked], [results[i].uv for i in stacked],
-                                                     [frames[i] for i in stacked])))
-            for i in done:
-                e = energies[i] if i in energies else sd_energy(*charts[i], results[i].uv)
+            # (a chart without frames, whose corners cannot be gathered, had its energy, or its failure, inside its try)
+            done = [i for i, res in enumerate(results) if isinstance(res, ChartUV) and frames[i] is not None]
+            for i, e in zip(done, sd_energies([charts[i] for i in done], [results[i].uv for i in done],
+                                              [frames[i] for i in done])):
                 results[i].energy = e
                 results[i].rounds = [(results[i].iterations, e)]
             faces = sum(len(charts[i][1]) for i in done) or 1
