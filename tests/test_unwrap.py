@@ -38,6 +38,63 @@ def test_blender_is_deterministic():
     assert np.array_equal(a, b)
 
 
+def _through_bpy_ops(idname, **props):
+    """The operator as ``bpy.ops`` calls it: with the view-layer updates before and after."""
+    import bpy
+    module, name = idname.split(".")
+    return getattr(getattr(bpy.ops, module), name)(**props)
+
+
+def _bits(a):
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return a.shape, a.view(np.uint64).tobytes()
+
+
+def test_operators_without_view_layer_updates_give_the_bpy_ops_layouts_bit_for_bit(data, monkeypatch):
+    # solvers.blender.operator skips bpy.ops' depsgraph evaluations (nothing reads evaluated data);
+    # the islands of real objects, Minimum Stretch, the Blender methods and the concave packer: the
+    # same bits as through bpy.ops
+    from artuv_bench.evaluation.packer import PackSettings, pack_blender
+    from artuv_bench.geometry.charts import uv_seams
+    from artuv_bench.geometry.islands import split_islands
+    from artuv_bench.io.loaders import load_object
+    from artuv_bench.methods import blender_methods, get_method
+    from artuv_bench.solvers import blender
+
+    charts = []
+    for name in ["abacus.glb", "3_point_shuriken.glb", "360_twist.glb"]:
+        path = data / "artist" / "base-meshes" / name
+        if not path.is_file():
+            pytest.skip(f"{path} is not in the data root")
+        charts += [(isl.V, isl.F) for prim in load_object(path, "glb") if prim.has_uv
+                   for isl in split_islands(prim, 0.0, 1e-6) if len(isl.F) >= 3]
+    fam_mesh = data / "fam" / "spot.obj"
+    if not fam_mesh.is_file():
+        pytest.skip(f"{fam_mesh} is not in the data root")
+    from artuv_bench.evaluation.benchmarks import load_mesh
+    mesh = load_mesh(fam_mesh)
+
+    def run():
+        out = []
+        for V, F in charts:
+            try:
+                out.append(_bits(blender.minimum_stretch(V, F, 10)[0]))
+            except UnwrapError as exc:
+                out.append(exc.reason)
+        smart = get_method("blender-smart").unwrap(mesh, None)
+        seams = uv_seams(smart, uv_tol=0)
+        angle = get_method("blender-angle").unwrap(mesh, seams)
+        packed = pack_blender(smart, PackSettings(packer="blender"))
+        return out + [_bits(smart.UV), _bits(angle.UV), _bits(packed.UV)]
+
+    direct = run()
+    monkeypatch.setattr(blender, "operator", _through_bpy_ops)
+    monkeypatch.setattr(blender_methods, "operator", _through_bpy_ops)
+    # (the packer imports operator from solvers.blender when it runs)
+    assert len(charts) > 10
+    assert run() == direct
+
+
 def test_silent_failures_are_caught():
     P, F = grid(2)
     with pytest.raises(UnwrapError, match="collapsed"):

@@ -58,14 +58,14 @@ def pack_xatlas(mesh: Mesh, s: PackSettings) -> Mesh:
 
 def pack_blender(mesh: Mesh, s: PackSettings) -> Mesh:
     from ..geometry import weld
-    from ..solvers.blender import uv_operator
+    from ..solvers.blender import operator, uv_operator
 
     index, welded = weld(mesh.V)
 
     def operate(bpy):
-        bpy.ops.uv.select_all(action="SELECT")
-        bpy.ops.uv.pack_islands(shape_method="CONCAVE", margin=s.margin, rotate=s.rotate, scale=True,
-                                udim_source="CLOSEST_UDIM")
+        operator("uv.select_all", action="SELECT")
+        operator("uv.pack_islands", shape_method="CONCAVE", margin=s.margin, rotate=s.rotate, scale=True,
+                 udim_source="CLOSEST_UDIM")
 
     loop_uv = uv_operator(welded, index[mesh.F], operate, loop_uv=mesh.corner_uv.reshape(-1, 2))
     # keep the input's UV sharing: a UV vertex takes the packed position of its corner

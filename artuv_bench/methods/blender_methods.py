@@ -15,7 +15,7 @@ from ..geometry.charts import cut
 from ..geometry import UV_COLLAPSED_EXTENT, weld
 from ..geometry.mesh import Mesh
 from ..solvers import UnwrapError
-from ..solvers.blender import uv_operator
+from ..solvers.blender import operator, uv_operator
 from . import BUILTIN, MethodError
 from .chart_check import chart_failures
 
@@ -35,9 +35,9 @@ def _run(method, mesh: Mesh, seams: np.ndarray | None, op: str, **kw) -> Mesh:
 
     def operate(bpy):
         if op == "smart":
-            bpy.ops.uv.smart_project(**kw)
+            operator("uv.smart_project", **kw)
         else:
-            bpy.ops.uv.unwrap(method=op, **kw)
+            operator("uv.unwrap", method=op, **kw)
 
     def unwrap(V, F, s):
         try:

@@ -5,6 +5,9 @@ factory settings with no objects.  Each chart becomes a fresh mesh (built with
 ``foreach_set``) on one reused object, is unwrapped in edit mode, read back per
 loop and deleted.  Blender reports a failed unwrap only as a console warning
 and still returns ``{'FINISHED'}``: :func:`..check_uv` catches what it leaves.
+
+Operators are called through :func:`operator`, without the view-layer updates ``bpy.ops``
+wraps around every call (see there).
 """
 from __future__ import annotations
 
@@ -43,6 +46,37 @@ def _bpy():
         bpy.ops.wm.read_factory_settings(use_empty=True)
         _READY = True
     return bpy
+
+
+def operator(idname: str, **props) -> set:
+    """Call the operator ``idname`` (``"uv.unwrap"``) as ``bpy.ops.uv.unwrap(**props)`` does, without
+    the depsgraph evaluation of the view layer that ``bpy.ops`` runs before and after every call.
+
+    Nothing here reads evaluated data: the operators work on the original mesh (the edit-mode
+    BMesh) and the UVs are read from the original mesh, so those evaluations only cost time: a
+    mesh swapped onto the object made the first one rebuild the depsgraph's relations and evaluate
+    the new mesh, and the one after leaving edit mode evaluated a mesh about to be deleted.  They
+    were a quarter of the per-island loop at 10 iterations (the 12,598 base-mesh islands: 34.4 s
+    with them, 26.2 s without), and without them every unwrap-stage row is the same bit for bit
+    (all 31,024 curated islands of the base and realistic corpora), as are the Blender methods and
+    the concave packer on five FAM meshes (``tests/test_unwrap.py`` checks real islands, Smart
+    Project, Angle Based and the packer against ``bpy.ops``).  ``_bpy.ops.call`` is the function ``bpy.ops`` itself calls; where
+    it is missing, ``bpy.ops`` is used.
+    """
+    bpy = _bpy()
+    call = _raw_call()
+    if call is None:
+        module, name = idname.split(".")
+        return getattr(getattr(bpy.ops, module), name)(**props)
+    return call(idname, props)
+
+
+def _raw_call():
+    try:
+        from _bpy import ops
+    except ImportError:
+        return None
+    return getattr(ops, "call", None)
 
 
 def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart"):
@@ -94,15 +128,15 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
         if loop_uv is not None:
             me.uv_layers.active.data.foreach_set("uv", np.ascontiguousarray(loop_uv, dtype=np.float32).ravel())
         ob.data = me
-        bpy.ops.object.mode_set(mode="EDIT")
-        bpy.ops.mesh.select_all(action="SELECT")
+        operator("object.mode_set", mode="EDIT")
+        operator("mesh.select_all", action="SELECT")
         operate(bpy)
-        bpy.ops.object.mode_set(mode="OBJECT")
+        operator("object.mode_set", mode="OBJECT")
         out = np.zeros(2 * len(me.loops), dtype=np.float32)
         me.uv_layers.active.data.foreach_get("uv", out)
     finally:
         if ob.mode != "OBJECT":
-            bpy.ops.object.mode_set(mode="OBJECT")
+            operator("object.mode_set", mode="OBJECT")
         ob.data = old
         bpy.data.meshes.remove(me)
     return out.reshape(-1, 2).astype(np.float64)
@@ -113,8 +147,8 @@ def _timed_minimum_stretch(iterations: int, timing: dict):
     seconds stored in ``timing["s"]``."""
     def operate(bpy):
         t0 = time.perf_counter()
-        bpy.ops.uv.unwrap(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
-                          fill_holes=False, correct_aspect=False)
+        operator("uv.unwrap", method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
+                 fill_holes=False, correct_aspect=False)
         timing["s"] = time.perf_counter() - t0
     return operate
 
