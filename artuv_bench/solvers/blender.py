@@ -17,7 +17,8 @@ import numpy as np
 
 from ..errors import UnwrapError, require
 
-_READY = False
+_BPY = None  # the module, once the scene is reset
+_CALL = []   # [_bpy.ops.call or None], looked up once
 
 
 def _clean_inherited_path() -> None:
@@ -38,14 +39,13 @@ def _clean_inherited_path() -> None:
 
 
 def _bpy():
-    global _READY
-    _clean_inherited_path()
-    bpy = require("bpy", "Blender's UV operators (Minimum Stretch, the Blender methods, the concave packer)")
-
-    if not _READY:
+    global _BPY
+    if _BPY is None:
+        _clean_inherited_path()
+        bpy = require("bpy", "Blender's UV operators (Minimum Stretch, the Blender methods, the concave packer)")
         bpy.ops.wm.read_factory_settings(use_empty=True)
-        _READY = True
-    return bpy
+        _BPY = bpy
+    return _BPY
 
 
 def operator(idname: str, **props) -> set:
@@ -60,11 +60,13 @@ def operator(idname: str, **props) -> set:
     with them, 26.2 s without), and without them every unwrap-stage row is the same bit for bit
     (all 31,024 curated islands of the base and realistic corpora), as are the Blender methods and
     the concave packer on five FAM meshes (``tests/test_unwrap.py`` checks real islands, Smart
-    Project, Angle Based and the packer against ``bpy.ops``).  ``_bpy.ops.call`` is the function ``bpy.ops`` itself calls; where
-    it is missing, ``bpy.ops`` is used.
+    Project, Angle Based and the packer against ``bpy.ops``).  ``_bpy.ops.call`` is the function
+    ``bpy.ops`` itself calls; where it is missing, ``bpy.ops`` is used.
     """
     bpy = _bpy()
-    call = _raw_call()
+    if not _CALL:
+        _CALL.append(_raw_call())
+    call = _CALL[0]
     if call is None:
         module, name = idname.split(".")
         return getattr(getattr(bpy.ops, module), name)(**props)
