@@ -157,7 +157,8 @@ def main() -> int:
               f"Python {platform.python_version()}."]
     cmd = "python benchmarks/bench_speedup.py" + (f" --limit {args.limit}" if args.limit else "") + \
         (f" --corpus {args.corpus}" if args.corpus != "realistic,base" else "") + \
-        (f" --settings {args.settings}" if args.settings != "today,default" else "")
+        (f" --settings {args.settings}" if args.settings != "today,default" else "") + \
+        (" --compare-default" if args.compare_default else "")
     # one section per kind of run: the baseline comparison at today's settings, and this code at its default
     key, title = (("speedup", "End-to-end curation: before and after") if "today" in settings else
                   ("speedup-default", "End-to-end curation at the default settings"))
@@ -187,6 +188,9 @@ def report(name: str, res: dict, n_parts: int, differ: list[str]) -> list[str]:
                    f"({islands(res['new'])} split rows).")
         out.append(f"- Tables: {n_parts - len(differ)} of {n_parts} Parquet parts byte-identical"
                    + (f"; differ: {', '.join(differ[:10])}" if differ else "") + ".")
+    if "default-old" in res:
+        out.append(f"- **Speed-up at the default settings, {name}: "
+                   f"{res['default-old']['wall'] / res['default']['wall']:.2f}x** ({islands(res['default'])} split rows).")
     for c in cols:
         u = res[c]["stages"]["unwrap"]
         if u["seconds"]:
