@@ -323,7 +323,7 @@ def alignment_with_every_half_edge(pos_id, corner_uv, labels, keys, rects, tol_d
     with np.errstate(divide="ignore", invalid="ignore"):
         share = good / total
     w = np.where(live, uv_area, 0.0)
-    return float(np.where(live, share, 0.0) @ w / w.sum()) if w.sum() > 0 else float("nan")
+    return float((np.where(live, share, 0.0) * w).sum() / w.sum()) if w.sum() > 0 else float("nan")
 
 
 def rectangles_with_every_point(corner_uv, labels):

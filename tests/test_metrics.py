@@ -649,3 +649,26 @@ def test_half_edge_uv_keys_in_one_sort_equal_the_two_step_keys():
         _, uvpair = np.unique(np.where(swap, ub, ua) * k + np.where(swap, ua, ub), return_inverse=True)
         _, two = np.unique(edge3d * (3 * m) + uvpair, return_inverse=True)  # the definition, in two steps
         assert np.array_equal(edgeuv, two), mesh.name
+
+
+def test_weighted_means_do_not_depend_on_blas_threads():
+    # the area-weighted means behind the published distortions are numpy's pairwise sums, not a BLAS
+    # dot: with a dot, 1 and 2 OpenBLAS threads gave different last bits on meshes of 100k faces
+    from artuv_bench.metrics.distortion import _wmean, area_ratio
+    from artuv_bench.metrics.neatness import _chart_mean
+
+    rng = np.random.default_rng(7)
+    n = 200_000
+    x, w, s2 = rng.random(n), rng.random(n), rng.random(n)
+    mask = rng.random(n) > 0.1
+    wm = np.where(mask, w, 0.0)
+    want = float((np.where(mask, x, 0.0) * wm).sum() / wm.sum())
+    assert _wmean(x, w, mask) == want
+    assert _chart_mean(x, w, mask) == want
+    assert area_ratio(x, s2, w, mask) == float((np.where(mask, x * s2, 0.0) * wm).sum() / wm.sum())
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    values = []
+    for threads in (1, 2):
+        with threadpoolctl.threadpool_limits(threads):
+            values.append((_wmean(x, w, mask), area_ratio(x, s2, w, mask), _chart_mean(x, w, mask)))
+    assert values[0] == values[1]

@@ -20,11 +20,13 @@ from .definitions import PARTUV_AREA_CLIP, SIGMA_EPS
 
 
 def _wmean(x: np.ndarray, w: np.ndarray, mask: np.ndarray) -> float:
+    """``sum(w x) / sum(w)`` over ``mask``, both sums numpy's pairwise ones: not a BLAS dot, whose bits
+    depend on how many threads it splits the sum over (1-2 ulp on meshes of 100k faces)."""
     w = np.where(mask, w, 0.0)
     total = w.sum()
     if not total > 0:
         return float("nan")
-    return float(np.where(mask, x, 0.0) @ w / total)
+    return float((np.where(mask, x, 0.0) * w).sum() / total)
 
 
 def uv_degenerate(sigma1: np.ndarray, sigma2: np.ndarray) -> np.ndarray:
@@ -41,7 +43,7 @@ def area_ratio(sigma1: np.ndarray, sigma2: np.ndarray, area: np.ndarray, valid: 
     a = np.where(valid, area, 0.0)
     if not a.sum() > 0:
         return float("nan")
-    return float(np.where(valid, sigma1 * sigma2, 0.0) @ a / a.sum())
+    return float((np.where(valid, sigma1 * sigma2, 0.0) * a).sum() / a.sum())  # not a BLAS dot (_wmean)
 
 
 def degenerate_uv_pct(sigma1: np.ndarray, sigma2: np.ndarray, valid: np.ndarray) -> float:

@@ -139,7 +139,8 @@ def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
 
 def _chart_mean(value: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> float:
     w = np.where(mask, weight, 0.0)
-    return float(np.where(mask, value, 0.0) @ w / w.sum()) if w.sum() > 0 else float("nan")
+    # pairwise sums, not a BLAS dot (distortion._wmean)
+    return float((np.where(mask, value, 0.0) * w).sum() / w.sum()) if w.sum() > 0 else float("nan")
 
 
 def rectangularity(corner_uv: np.ndarray, labels: np.ndarray, rects: tuple | None = None) -> float:
