@@ -86,11 +86,31 @@ def test_topology_of_annulus_and_closed_surface():
     assert topology(tet, 4) == {"boundary_loops": 0, "euler": 2, "nonmanifold_edges": 0}
 
 
-def test_topology_many_equals_topology_one_by_one():
-    """The stacked computation of the split stage against :func:`topology` per mesh: annulus (2 loops),
-    closed tetrahedron (0 loops), a "book" of three faces on one edge (non-manifold), a mesh with an
-    unused vertex, an empty mesh, and the islands of the built-in shapes."""
-    from artuv_bench.geometry.islands import topology_many
+def reference_topology(F, n_vertices: int) -> dict:
+    """topology's definitions written out with dicts and a union-find, one face at a time."""
+    F = [tuple(int(v) for v in f) for f in np.asarray(F).reshape(-1, 3)]
+    if not F:
+        return {"boundary_loops": 0, "euler": n_vertices, "nonmanifold_edges": 0}
+    count = {}
+    for a, b, c in F:
+        for u, v in ((a, b), (b, c), (c, a)):
+            count[min(u, v), max(u, v)] = count.get((min(u, v), max(u, v)), 0) + 1
+    parent = {}
+
+    def find(x):
+        while parent.setdefault(x, x) != x:
+            x = parent[x]
+        return x
+    for (u, v), c in count.items():
+        if c == 1:  # a boundary edge joins its two ends
+            parent[find(u)] = find(v)
+    return {"boundary_loops": len({find(x) for x in list(parent)}),
+            "euler": len({v for f in F for v in f}) - len(count) + len(F),
+            "nonmanifold_edges": sum(c > 2 for c in count.values())}
+
+
+def test_topology_one_many_and_per_chart_equal_a_reference_written_out():
+    from artuv_bench.geometry.islands import chart_topology, topology_many
 
     P, F = grid(4)
     keep = np.ones(len(F), bool)
@@ -99,14 +119,27 @@ def test_topology_many_equals_topology_one_by_one():
               (np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]]), 4),
               (np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4]]), 5),
               (np.array([[0, 1, 2]]), 4),
+              (np.array([[0, 0, 1], [0, 1, 2]]), 3),           # a degenerate face: a self-loop edge
+              (np.array([[0, 1, 2], [3, 4, 5]]), 6),           # two components: two loops
               (np.zeros((0, 3), dtype=np.int64), 3)]
     for shape in (cube_six_islands(), cylinder_three_islands(12), mirrored_pair(), bent_strip()):
         meshes += [(isl.F, len(isl.V)) for isl in split_islands(shape)]
-    got = topology_many([m[0] for m in meshes], [m[1] for m in meshes])
-    want = [topology(*m) for m in meshes]
-    assert got == want
+    want = [reference_topology(*m) for m in meshes]
+    assert [topology(*m) for m in meshes] == want
+    assert topology_many([m[0] for m in meshes], [m[1] for m in meshes]) == want
     assert want[2]["nonmanifold_edges"] == 1 and want[0]["boundary_loops"] == 2 and want[1]["boundary_loops"] == 0
+    assert want[5]["boundary_loops"] == 2
     assert topology_many([], []) == []
+    # chart_topology of the meshes as the charts of one stacked mesh
+    offset = np.cumsum([0] + [m[1] for m in meshes])
+    Fs = np.concatenate([np.asarray(f, dtype=np.int64).reshape(-1, 3) + o for (f, _), o in zip(meshes, offset)])
+    labels = np.repeat(np.arange(len(meshes)), [len(f) for f, _ in meshes])
+    t = chart_topology(Fs, int(offset[-1]), labels, n_charts=len(meshes))
+    for i, (f, _) in enumerate(meshes):
+        if len(f):
+            assert {k: int(t[k][i]) for k in ("boundary_loops", "euler", "nonmanifold_edges")} == want[i]
+        else:  # a chart without faces has no vertices either (the mesh's own Euler number is topology's rule)
+            assert t["faces"][i] == 0 and t["vertices"][i] == 0
 
 
 # ---------------------------------------------------------------- one definition of islands and seams

@@ -6,7 +6,8 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from artuv_bench.geometry.cutgraph import chart_topology, repair_cuts
+from artuv_bench.geometry.cutgraph import repair_cuts
+from artuv_bench.geometry.islands import chart_topology
 from artuv_bench.geometry.islands import edge_counts
 from artuv_bench.geometry import weld
 from artuv_bench.methods import MethodError

@@ -125,7 +125,7 @@ def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
     """A provider's seams against the artist's (the edges where the artist's UV islands meet) on the
     mesh at ``path``: :func:`artuv_bench.metrics.seam_quality.seam_quality` at the default tolerance and
     at 0, the chart counts, and whether every chart of each cut is a disk."""
-    from ..geometry.cutgraph import chart_topology
+    from ..geometry.islands import chart_topology
     from ..geometry import weld
     from ..geometry.charts import cut, uv_seams
     from ..metrics.seam_quality import seam_quality

@@ -36,46 +36,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 
 from . import weld
-
-
-def _edges(F: np.ndarray, n: int):
-    """Undirected edges of ``F``: ``(keys (e,), inverse (3m,), counts (e,))``, half-edge ``3f+c`` = corner c -> c+1."""
-    a = F[:, [0, 1, 2]].reshape(-1)
-    b = F[:, [1, 2, 0]].reshape(-1)
-    key = np.minimum(a, b) * n + np.maximum(a, b)
-    keys, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
-    return keys, inv.reshape(-1), counts
-
-
-def chart_topology(Fc: np.ndarray, n_cut: int, labels: np.ndarray) -> dict[str, np.ndarray]:
-    """Per chart of a cut mesh (:func:`artuv_bench.geometry.charts.cut`): vertices, edges, faces,
-    Euler characteristic, boundary loops, non-manifold edges and ``is_disk``, all ``(C,)`` arrays.
-
-    The same definitions as :func:`artuv_bench.geometry.islands.topology` on each chart, vectorised.
-    """
-    C = int(labels.max()) + 1 if len(labels) else 0
-    keys, inv, counts = _edges(Fc, n_cut)
-    face_of_half = np.repeat(np.arange(len(Fc)), 3)
-    edge_chart = np.empty(len(keys), np.int64)
-    edge_chart[inv] = labels[face_of_half]
-    vchart = np.full(n_cut, -1, np.int64)
-    vchart[Fc.reshape(-1)] = np.repeat(labels, 3)
-    used = vchart >= 0
-    nv = np.bincount(vchart[used], minlength=C)
-    ne = np.bincount(edge_chart, minlength=C)
-    nf = np.bincount(labels, minlength=C)
-    bnd = counts == 1
-    loops = np.zeros(C, np.int64)
-    if bnd.any():
-        a, b = keys[bnd] // n_cut, keys[bnd] % n_cut
-        g = coo_matrix((np.ones(len(a)), (a, b)), shape=(n_cut, n_cut))
-        comp = connected_components(g, directed=False)[1]
-        pairs = np.unique(edge_chart[bnd] * (n_cut + 1) + comp[a])
-        loops = np.bincount(pairs // (n_cut + 1), minlength=C)
-    nm = np.bincount(edge_chart[counts > 2], minlength=C)
-    euler = nv - ne + nf
-    return {"vertices": nv, "edges": ne, "faces": nf, "euler": euler, "boundary_loops": loops,
-            "nonmanifold_edges": nm, "is_disk": (loops == 1) & (euler == 1) & (nm == 0)}
+from .islands import chart_topology, edge_table
 
 
 def _pairs(keys: np.ndarray, n: int) -> np.ndarray:
@@ -91,7 +52,7 @@ def _cut_graph(Fc: np.ndarray, Vc: np.ndarray, labels: np.ndarray, bad: np.ndarr
     faces = np.flatnonzero(bad[labels])
     Fb = Fc[faces]
     n = len(Vc)
-    keys, _, counts = _edges(Fb, n)
+    keys, _, counts = edge_table(Fb, n)
     bnd = keys[counts == 1]
     ba, bb = bnd // n, bnd % n
     vchart = np.full(n, -1, np.int64)
@@ -110,7 +71,7 @@ def _cut_graph(Fc: np.ndarray, Vc: np.ndarray, labels: np.ndarray, bad: np.ndarr
     achart = np.concatenate([vchart, np.zeros(n_loops, np.int64)])
     if n_loops:
         achart[apex] = vchart[ba]
-    akeys, ainv, acounts = _edges(Fa, NA)
+    akeys, ainv, acounts = edge_table(Fa, NA)
     ea, eb = akeys // NA, akeys % NA
     real = eb < n
     scale = float(np.linalg.norm(Vc[ea[real]] - Vc[eb[real]], axis=1).mean()) if real.any() else 1.0
@@ -253,7 +214,7 @@ def repair_cuts(V: np.ndarray, F: np.ndarray, seams: np.ndarray, *, max_rounds: 
     S = np.unique(edge_keys(seams, n)) if len(seams) else np.zeros(0, np.int64)
     if len(Fw) == 0:
         return _pairs(S, n)
-    keys, _, counts = _edges(Fw, n)
+    keys, _, counts = edge_table(Fw, n)
     S = np.union1d(S, keys[counts > 2])            # a non-manifold edge cannot be inside a disk
     for r in range(max_rounds):
         Fc, vert_of, labels = cut(Fw, n, _pairs(S, n))
@@ -265,6 +226,6 @@ def repair_cuts(V: np.ndarray, F: np.ndarray, seams: np.ndarray, *, max_rounds: 
             e = _cut_graph(Fc, W[vert_of], labels, bad)
             add = np.setdiff1d(edge_keys(vert_of[e], n), S) if len(e) else add
         if not len(add):                           # last round or no progress: cut every edge of the chart
-            add = _edges(Fw[bad[labels]], n)[0]
+            add = edge_table(Fw[bad[labels]], n)[0]
         S = np.union1d(S, add)
     return _pairs(S, n)

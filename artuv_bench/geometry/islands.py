@@ -245,33 +245,63 @@ def edge_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.unique(e, axis=0, return_counts=True)
 
 
-def topology(F: np.ndarray, n_vertices: int) -> dict:
-    """Boundary loops, Euler characteristic and non-manifold edges of a triangle mesh.
+def edge_table(F: np.ndarray, n: int):
+    """Undirected edges of ``F`` over ``n`` vertices: ``(keys (e,), inverse (3m,), counts (e,))``, an edge
+    ``(a, b)``, ``a <= b``, as the key ``a * n + b``; half-edge ``3f + c`` is corner ``c`` -> ``c + 1``."""
+    a = F[:, [0, 1, 2]].reshape(-1)
+    b = F[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(a, b) * n + np.maximum(a, b)
+    keys, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    return keys, inv.reshape(-1), counts
 
-    Boundary loops are the connected components of the boundary-edge graph.  A
-    topological disk has exactly one boundary loop and Euler characteristic 1.
+
+def chart_topology(Fc: np.ndarray, n_cut: int, labels: np.ndarray, n_charts: int | None = None
+                   ) -> dict[str, np.ndarray]:
+    """Per chart ``labels (m,)`` of the faces ``Fc (m, 3)`` over ``n_cut`` vertices (charts share no
+    vertex, as after :func:`artuv_bench.geometry.charts.cut`): vertices, edges, faces, Euler
+    characteristic, boundary loops, non-manifold edges and ``is_disk``, all ``(C,)`` arrays
+    (``C = n_charts``, or the largest label + 1).
+
+    The vertices of a chart are those its faces use; its boundary loops are the connected
+    components of its boundary edges (edges of one face); a topological disk has one boundary
+    loop, Euler characteristic 1 and no edge of three or more faces.
     """
-    if len(F) == 0:
-        return {"boundary_loops": 0, "euler": n_vertices, "nonmanifold_edges": 0}
-    edges, counts = edge_counts(F)
-    used = np.unique(F)
-    b = edges[counts == 1]
-    loops = 0
-    if len(b):
-        verts, local = np.unique(b, return_inverse=True)
-        local = local.reshape(-1, 2)
-        g = coo_matrix((np.ones(len(b)), (local[:, 0], local[:, 1])), shape=(len(verts),) * 2)
-        loops = connected_components(g, directed=False)[0]
-    return {"boundary_loops": int(loops), "euler": int(len(used) - len(edges) + len(F)),
-            "nonmanifold_edges": int((counts > 2).sum())}
+    Fc = np.asarray(Fc, dtype=np.int64).reshape(-1, 3)
+    labels = np.asarray(labels, dtype=np.int64)
+    C = (int(labels.max()) + 1 if len(labels) else 0) if n_charts is None else int(n_charts)
+    keys, inv, counts = edge_table(Fc, n_cut)
+    face_of_half = np.repeat(np.arange(len(Fc)), 3)
+    edge_chart = np.empty(len(keys), np.int64)
+    edge_chart[inv] = labels[face_of_half]
+    vchart = np.full(n_cut, -1, np.int64)
+    vchart[Fc.reshape(-1)] = np.repeat(labels, 3)
+    used = vchart >= 0
+    nv = np.bincount(vchart[used], minlength=C)
+    ne = np.bincount(edge_chart, minlength=C)
+    nf = np.bincount(labels, minlength=C)
+    bnd = counts == 1
+    loops = np.zeros(C, np.int64)
+    if bnd.any():
+        a, b = keys[bnd] // n_cut, keys[bnd] % n_cut
+        g = coo_matrix((np.ones(len(a)), (a, b)), shape=(n_cut, n_cut))
+        comp = connected_components(g, directed=False)[1]
+        pairs = np.unique(edge_chart[bnd] * (n_cut + 1) + comp[a])
+        loops = np.bincount(pairs // (n_cut + 1), minlength=C)
+    nm = np.bincount(edge_chart[counts > 2], minlength=C)
+    euler = nv - ne + nf
+    return {"vertices": nv, "edges": ne, "faces": nf, "euler": euler, "boundary_loops": loops,
+            "nonmanifold_edges": nm, "is_disk": (loops == 1) & (euler == 1) & (nm == 0)}
+
+
+def topology(F: np.ndarray, n_vertices: int) -> dict:
+    """Boundary loops, Euler characteristic and non-manifold edges of a triangle mesh
+    (:func:`chart_topology` of one chart; the Euler characteristic of no faces is ``n_vertices``)."""
+    return topology_many([F], [n_vertices])[0]
 
 
 def topology_many(faces: list[np.ndarray], n_vertices: list[int]) -> list[dict]:
-    """:func:`topology` of many meshes at once (the islands of a primitive): equal, key for key.
-
-    The meshes are stacked with their vertex ids offset, so their edges stay apart; one edge
-    count, one boundary graph and one connected-components call replace one per mesh.
-    """
+    """:func:`topology` of many meshes (the islands of a primitive): one :func:`chart_topology` call
+    with the meshes stacked, their vertex ids offset so they share no vertex, each mesh a chart."""
     n = len(faces)
     if n == 0:
         return []
@@ -279,29 +309,15 @@ def topology_many(faces: list[np.ndarray], n_vertices: list[int]) -> list[dict]:
     nv = np.asarray(n_vertices, dtype=np.int64)
     offset = np.concatenate([[0], np.cumsum(nv)[:-1]])
     owner_f = np.repeat(np.arange(n), nf)
-    if nf.sum() == 0:
-        return [{"boundary_loops": 0, "euler": int(v), "nonmanifold_edges": 0} for v in nv]
-    F = np.concatenate([np.asarray(f, dtype=np.int64).reshape(-1, 3) for f in faces]) + offset[owner_f, None]
-    vert_owner = np.repeat(np.arange(n), nv)
-    edges, counts = edge_counts(F)
-    edge_owner = vert_owner[edges[:, 0]]
-    used = np.bincount(vert_owner[np.unique(F)], minlength=n)
-    n_edges = np.bincount(edge_owner, minlength=n)
-    nonmanifold = np.bincount(edge_owner[counts > 2], minlength=n)
-    loops = np.zeros(n, dtype=np.int64)
-    b = edges[counts == 1]
-    if len(b):
-        verts, local = np.unique(b, return_inverse=True)
-        local = local.reshape(-1, 2)
-        g = coo_matrix((np.ones(len(b)), (local[:, 0], local[:, 1])), shape=(len(verts),) * 2)
-        _, comp = connected_components(g, directed=False)
-        first = np.unique(comp, return_index=True)[1]   # one vertex per boundary loop
-        loops = np.bincount(vert_owner[verts[first]], minlength=n)
+    if nf.sum():
+        F = np.concatenate([np.asarray(f, dtype=np.int64).reshape(-1, 3) for f in faces]) + offset[owner_f, None]
+        t = chart_topology(F, int(nv.sum()), owner_f, n)
+        loops, euler, nonmanifold = t["boundary_loops"], t["euler"], t["nonmanifold_edges"]
     out = []
     for i in range(n):
         if nf[i] == 0:
             out.append({"boundary_loops": 0, "euler": int(nv[i]), "nonmanifold_edges": 0})
         else:
-            out.append({"boundary_loops": int(loops[i]), "euler": int(used[i] - n_edges[i] + nf[i]),
+            out.append({"boundary_loops": int(loops[i]), "euler": int(euler[i]),
                         "nonmanifold_edges": int(nonmanifold[i])})
     return out
