@@ -200,7 +200,12 @@ def minimum_stretch_many(charts: list[tuple[np.ndarray, np.ndarray]], iterations
     chart in the call differ by up to 2% of the chart's size after the best similarity; with a
     single-triangle chart beside it they agree to float32 rounding).  SLIM itself runs chart by
     chart (``intern/slim``: ``MatrixTransfer::parametrize``), so the coupling is in how the
-    parametrizer builds and orders the charts; it is not undone here.
+    parametrizer builds and orders the charts; it is not undone here.  It depends on what else is in
+    the call and where (abacus.glb's first island, 10 iterations, scale-free energy: alone 6.8349;
+    a single triangle after it 6.8349; a two-triangle chart after it 6.5825 at any size from 0.01
+    to 100, and two single triangles after it the same 6.5825; a two-triangle chart before it
+    6.8845).  At 100 iterations the first three are unchanged (6.8349, 6.8349, 6.5825): the call
+    with the extra chart converges to another layout, it is not the same layout reached faster.
     """
     sizes = np.array([len(V) for V, _ in charts], dtype=np.int64)
     offsets = np.r_[0, np.cumsum(sizes)]
