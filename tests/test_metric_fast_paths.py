@@ -226,6 +226,93 @@ def test_shared_index_test_by_corner_equals_the_test_by_index(UV, F):
 # ---------------------------------------------------------------- welding, half-edge keys, per-row tests
 
 
+def sweep_layouts():
+    """Layouts for the compiled sweep: the random charts, the shared-index ones, many overlapping
+    random triangles with one spanning all of them (its bands make the band height grow), a tall
+    strip (every box overlaps every other in x) and a layout with NaN and degenerate triangles."""
+    rng = np.random.default_rng(5)
+    out = list(LAYOUTS) + shared_layouts()
+    P = rng.uniform(0, 1, size=(900, 2))
+    F = rng.integers(0, 900, size=(600, 3))
+    P = np.r_[P, [[-0.1, -0.1], [1.2, -0.1], [0.0, 1.3]]]
+    out.append((P, np.r_[F, [[900, 901, 902]]]))
+    Q, f = grid(3, 120)
+    out.append((Q * [0.01, 1.0] + rng.normal(scale=1e-4, size=Q.shape), f))
+    A, fa = grid(6, 6)  # two charts side by side, touching along x = 1 without sharing an index
+    out.append((np.r_[A, A + [1.0, 0.25]], np.r_[fa, fa + len(A)]))
+    UV, F = LAYOUTS[0]
+    UV = UV.copy()
+    UV[F[5, 0]] = np.nan
+    F = np.r_[F, [[F[0, 0], F[0, 0], F[0, 1]]]]  # a degenerate triangle
+    out.append((UV, F))
+    return out
+
+
+@pytest.mark.parametrize("UV, F", sweep_layouts())
+def test_compiled_sweep_keeps_the_pairs_the_numpy_search_keeps(monkeypatch, UV, F):
+    # overlap_kernel.tested_pairs: the boxes, the shared-index test and the separating-axis test in one
+    # compiled pass; the pairs and areas must be the numpy path's, bit for bit
+    from artuv_bench.geometry import overlap_kernel  # noqa: F401  (numba present: the kernel compiles)
+
+    monkeypatch.setattr(overlap, "_SMALL", 0)  # the sweep, not the all-pairs test, on small layouts too
+    monkeypatch.setenv("ARTUV_BENCH_NUMBA", "0")
+    want = overlapping_pairs(UV, F)
+    assert overlap._compiled_keys(overlap._Triangles(UV, F)) is None
+    # the pairs the numpy path hands to shapely (after the shared-index and separating-axis tests)
+    measured = []
+    areas = overlap._Triangles.areas
+    monkeypatch.setattr(overlap._Triangles, "areas", lambda self, key, *a: measured.append(np.sort(key)) or
+                        areas(self, key, *a))
+    assert same_bytes(overlapping_pairs(UV, F), want)
+    monkeypatch.setenv("ARTUV_BENCH_NUMBA", "1")
+    T = overlap._Triangles(UV, F)
+    if T.n >= 2:
+        keys = overlap._compiled_keys(T)
+        assert np.array_equal(np.sort(keys), measured[0] if measured else np.zeros(0, np.int64))
+    assert same_bytes(overlapping_pairs(UV, F), want)
+
+
+def test_compiled_shared_index_test_decides_each_pair_as_numpy_does():
+    # pair by pair, against overlap._topology_disjoint, with near-collinear third vertices (inside the
+    # 1e-12 margin) among the shared-index layouts' box pairs
+    from artuv_bench.geometry import overlap_kernel as K
+
+    P = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 1.0], [0.5, 1e-14], [0.5, -1e-14], [2.0, 1e-14], [-1.0, 3e-13]])
+    near = (P, np.array([[0, 1, 2], [1, 0, 3], [1, 0, 4], [0, 1, 5], [0, 6, 2]]))
+    decided = 0
+    for UV, F in shared_layouts() + [near]:
+        T = overlap._Triangles(UV, F)
+        a, b = np.triu_indices(T.n, k=1)
+        want = overlap._topology_disjoint(T.UV, T.cols, T.sign, a, b, T.XY)
+        c0, c1, c2 = (np.ascontiguousarray(c, dtype=np.int64) for c in T.cols)
+        sign = np.ascontiguousarray(T.sign, dtype=np.float64)
+        got = [K._topology_disjoint(i, j, c0, c1, c2, sign, T.XY[0], T.XY[1], overlap._TOPO_EPS, K._EDGE_U,
+                                    K._EDGE_V, K._EDGE_W, K._APEX, K._WEDGE_1, K._WEDGE_2) for i, j in zip(a, b)]
+        assert np.array_equal(np.array(got, dtype=bool), want)
+        decided += int(want.sum())
+    assert decided > 0
+
+
+def test_compiled_sweep_on_real_artist_layouts(data, monkeypatch):
+    from artuv_bench.io.loaders import load_object
+
+    n = 0
+    for name in ["abacus.glb", "bandage_roll.glb", "bleach_bottle_01.glb"]:
+        path = data / "artist" / "base-meshes" / name
+        if not path.is_file():
+            continue
+        for prim in load_object(path, "glb"):
+            if not prim.has_uv:
+                continue
+            monkeypatch.setenv("ARTUV_BENCH_NUMBA", "0")
+            want = overlapping_pairs(prim.UV, prim.FUV)
+            monkeypatch.setenv("ARTUV_BENCH_NUMBA", "1")
+            assert same_bytes(overlapping_pairs(prim.UV, prim.FUV), want), name
+            n += len(want[0])
+    if n == 0:
+        pytest.skip("no artist layout with overlapping triangles in the data root")
+
+
 def weld_by_unique(V, tol=0.0):
     key = V + 0.0
     if tol > 0:

@@ -517,6 +517,14 @@ class _Triangles:
             return empty, empty, np.zeros(0)
         key = np.concatenate(keep) if len(keep) > 1 else keep[0]
         del keep
+        return self.areas(key, rel_tol, cls, rep)
+
+    def areas(self, key: np.ndarray, rel_tol: float, cls=None, rep=None):
+        """``(i, j, area)`` of the pairs ``key = a * n + b`` (distinct, ``a < b``, any order) that overlap by
+        more than ``rel_tol`` of the smaller triangle's area, by shapely (once per distinct pair of classes)."""
+        n = self.n
+        n_cls = n if rep is None else len(rep)
+        dedup = n_cls < n
         key.sort()  # pairs are distinct: sorting the keys sorts them by (a, b)
         a, b = np.divmod(key, n)
         del key
@@ -564,9 +572,47 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_RE
     stacked = rep is not None and len(rep) <= _STACKED * T.n
     if stacked:  # the separating-axis test is done on the classes, before the expansion to triangles
         batches = _stacked_pairs(*T.boxes, cls, rep, nd, T.separated)
+    elif g is None and nd is None and T.n > _SMALL:
+        key = _compiled_keys(T)
+        if key is not None:
+            if not len(key):
+                empty = np.zeros(0, dtype=np.int64)
+                return empty, empty, np.zeros(0)
+            return T.areas(key, rel_tol, cls, rep)
+        batches = _box_pairs(*T.boxes)
     else:
         batches = (_small_pairs if T.n <= _SMALL else _box_pairs)(*T.boxes)
     return T.measure(batches, rel_tol, g, nd, shared, cls, rep, checked=stacked)
+
+
+def _compiled_keys(T: _Triangles) -> np.ndarray | None:
+    """The keys ``a * n + b`` of the pairs :meth:`_Triangles.measure` keeps from :func:`_box_pairs`'
+    candidates (no groups, none needed), by the compiled sweep (:mod:`.overlap_kernel`); None without it
+    or when the bands would be too many."""
+    from .jit import kernel
+
+    compiled = kernel("artuv_bench.geometry.overlap_kernel", "tested_pairs")
+    if compiled is None:
+        return None
+    x0, y0, x1, y1 = T.boxes
+    oy = y0.min()
+    span = max(float(y1.max() - oy), float(x1.max() - x0.min()))
+    med = float(np.median(np.maximum(x1 - x0, y1 - y0)))
+    hy = max(_CELL_Y * med, span * 2.0 ** -30, 1e-300)
+    while True:
+        band0 = np.floor((y0 - oy) / hy).astype(np.int64)
+        band1 = np.floor((y1 - oy) / hy).astype(np.int64)
+        n_bands = int(band1.max()) + 1
+        if (band1 - band0 + 1).sum() <= _MAX_ENTRIES * T.n + 1024 and n_bands <= 4 * T.n + 1024:
+            break
+        hy *= 2
+    if T.D is None:
+        T.D = _sat_data(T.X, T.Y).T
+    order = np.argsort(x0, kind="stable")
+    c0, c1, c2 = (np.ascontiguousarray(c, dtype=np.int64) for c in T.cols)
+    return compiled(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2,
+                    np.ascontiguousarray(T.sign, dtype=np.float64), T.XY[0], T.XY[1],
+                    np.ascontiguousarray(T.D), SAT_REL_TOL, _TOPO_EPS)
 
 
 def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,
