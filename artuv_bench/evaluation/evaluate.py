@@ -121,6 +121,14 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
     return mean(ssims), mean(l1s), mean(oriented), mean(placed)
 
 
+def _warm_measurer() -> None:
+    """The measuring process's start: the compiled overlap search loaded before the first mesh, so that
+    no mesh's ``metrics_seconds`` holds it (process start is in no figure)."""
+    from ..geometry.overlap import warm_up
+
+    warm_up()
+
+
 def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:
     """A provider's seams against the artist's (the edges where the artist's UV islands meet) on the
     mesh at ``path``: :func:`artuv_bench.metrics.seam_quality.seam_quality` at the default tolerance and
@@ -355,7 +363,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True, log=print) -> dict:
         for status, _rows in _dispatch(cfg, todo, info, key, folder, n, on_done=lambda: bar.update(1), extra=extra):
             counts[status] += 1
     elif todo:  # one job: the meshes in turn, packing and metrics in one spawned process (bpy stays out of here)
-        with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as measurer:
+        with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_warm_measurer) as measurer:
             for m in todo:
                 status, _rows = evaluate_mesh(cfg, m, info, key, folder, measurer, extra)
                 counts[status] += 1

@@ -606,13 +606,21 @@ def _compiled_keys(T: _Triangles) -> np.ndarray | None:
         if (band1 - band0 + 1).sum() <= _MAX_ENTRIES * T.n + 1024 and n_bands <= 4 * T.n + 1024:
             break
         hy *= 2
-    if T.D is None:
-        T.D = _sat_data(T.X, T.Y).T
     order = np.argsort(x0, kind="stable")
     c0, c1, c2 = (np.ascontiguousarray(c, dtype=np.int64) for c in T.cols)
     return compiled(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2,
-                    np.ascontiguousarray(T.sign, dtype=np.float64), T.XY[0], T.XY[1],
-                    np.ascontiguousarray(T.D), SAT_REL_TOL, _TOPO_EPS)
+                    np.ascontiguousarray(T.sign, dtype=np.float64), np.ascontiguousarray(T.XY[0]),
+                    np.ascontiguousarray(T.XY[1]), SAT_REL_TOL, _TOPO_EPS)
+
+
+def warm_up() -> None:
+    """Load the compiled candidate search (:mod:`.overlap_kernel`: numba's import and its cached code,
+    about half a second) by one search on a small layout, so that a process's first measurement
+    does not pay for it."""
+    k = np.arange(_SMALL + 4, dtype=np.float64)
+    UV = np.c_[np.r_[k, k + 0.5, k], np.r_[k * 0, k * 0, k * 0 + 1]]
+    n = len(k)
+    overlapping_pairs(UV, np.c_[np.arange(n), np.arange(n) + n, np.arange(n) + 2 * n])
 
 
 def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,

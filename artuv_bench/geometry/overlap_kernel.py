@@ -3,9 +3,10 @@
 :func:`tested_pairs` returns, as keys ``a * n + b`` (``a < b``), the pairs of live triangles that the
 numpy path keeps before shapely measures them: boxes overlapping with positive area, not told apart
 by a shared UV edge or vertex (``overlap._topology_disjoint``), not separated by the separating-axis
-test (``overlap._sat_separated_at``).  The two tests are written here pair by pair with the numpy
-code's operations in its order, on the same doubles, so every decision is the same; the numpy path
-sorts its keys before measuring, so the order in which pairs are found does not matter.
+test (``overlap._sat_separated_at``, on the rows ``overlap._sat_data`` makes, here made per pair from the
+corners).  The two tests are written here pair by pair with the numpy code's operations in its order,
+on the same doubles, so every decision is the same; the numpy path sorts its keys before measuring,
+so the order in which pairs are found does not matter.
 
 The boxes are swept along x inside horizontal bands (a box is entered in every band it crosses; a
 pair is reported in the band that holds the bottom of the two boxes' intersection, so once).
@@ -69,19 +70,44 @@ def _topology_disjoint(a, b, c0, c1, c2, sign, Xf, Yf, eps, EU, EV, EW, AP, W1, 
 _topology_disjoint = _jit(_topology_disjoint)
 
 
-def _separated(D, a, b, rel_tol):
-    """``overlap._sat_separated_at`` of one pair; ``D (19, n)``: ``overlap._sat_data`` as columns."""
-    t = rel_tol * max(D[18, a], D[18, b])
+def _sat_row(Xf, Yf, t, row):
+    """``overlap._sat_data`` of triangle ``t`` (its corners ``Xf[3t:3t+3], Yf[3t:3t+3]``) into ``row (19,)``."""
+    for v in range(3):
+        row[2 * v] = Xf[3 * t + v]
+        row[2 * v + 1] = Yf[3 * t + v]
+    for e in range(3):
+        f = (e + 1) % 3
+        nx = -(row[2 * f + 1] - row[2 * e + 1])
+        ny = row[2 * f] - row[2 * e]
+        ln = max(np.sqrt(nx * nx + ny * ny), 1e-300)
+        nx, ny = nx / ln, ny / ln
+        row[6 + 2 * e], row[7 + 2 * e] = nx, ny
+        q0 = row[0] * nx + row[1] * ny
+        q1 = row[2] * nx + row[3] * ny
+        q2 = row[4] * nx + row[5] * ny
+        row[12 + e] = min(min(q0, q1), q2)
+        row[15 + e] = max(max(q0, q1), q2)
+    ext_x = max(max(row[0], row[2]), row[4]) - min(min(row[0], row[2]), row[4])
+    ext_y = max(max(row[1], row[3]), row[5]) - min(min(row[1], row[3]), row[5])
+    row[18] = max(ext_x, ext_y)
+
+
+_sat_row = _jit(_sat_row)
+
+
+def _separated(RA, RB, rel_tol):
+    """``overlap._sat_separated_at`` of one pair, from the two triangles' :func:`_sat_row` rows."""
+    t = rel_tol * max(RA[18], RB[18])
     for side in range(2):
-        s, o = (a, b) if side == 0 else (b, a)
+        S, O = (RA, RB) if side == 0 else (RB, RA)
         for e in range(3):
-            nx, ny = D[6 + 2 * e, s], D[7 + 2 * e, s]
-            q0 = D[0, o] * nx + D[1, o] * ny
-            q1 = D[2, o] * nx + D[3, o] * ny
-            q2 = D[4, o] * nx + D[5, o] * ny
-            if D[15 + e, s] <= min(min(q0, q1), q2) + t:
+            nx, ny = S[6 + 2 * e], S[7 + 2 * e]
+            q0 = O[0] * nx + O[1] * ny
+            q1 = O[2] * nx + O[3] * ny
+            q2 = O[4] * nx + O[5] * ny
+            if S[15 + e] <= min(min(q0, q1), q2) + t:
                 return True
-            if max(max(q0, q1), q2) <= D[12 + e, s] + t:
+            if max(max(q0, q1), q2) <= S[12 + e] + t:
                 return True
     return False
 
@@ -89,7 +115,7 @@ def _separated(D, a, b, rel_tol):
 _separated = _jit(_separated)
 
 
-def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign, Xf, Yf, D,
+def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign, Xf, Yf,
                  sat_tol, topo_eps):
     """Keys ``a * n + b`` (``a < b``, unsorted) of the pairs kept (module docstring).
 
@@ -113,6 +139,7 @@ def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign,
     # the boxes again, entry by entry (the sweep reads them in this order)
     ex0, ex1, ey0, ey1 = x0[entry], x1[entry], y0[entry], y1[entry]
     eb0 = band0[entry]
+    RA, RB = np.empty(19), np.empty(19)
     out = np.empty(1024, dtype=np.int64)
     m = 0
     for k in range(n_bands):
@@ -130,7 +157,9 @@ def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign,
                 if _topology_disjoint(a, b, c0, c1, c2, sign, Xf, Yf, topo_eps,
                                       _EDGE_U, _EDGE_V, _EDGE_W, _APEX, _WEDGE_1, _WEDGE_2):
                     continue
-                if _separated(D, a, b, sat_tol):
+                _sat_row(Xf, Yf, a, RA)
+                _sat_row(Xf, Yf, b, RB)
+                if _separated(RA, RB, sat_tol):
                     continue
                 if m == len(out):
                     grown = np.empty(2 * len(out), dtype=np.int64)
