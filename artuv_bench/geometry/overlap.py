@@ -608,9 +608,13 @@ def _compiled_keys(T: _Triangles) -> np.ndarray | None:
         hy *= 2
     order = np.argsort(x0, kind="stable")
     c0, c1, c2 = (np.ascontiguousarray(c, dtype=np.int64) for c in T.cols)
-    return compiled(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2,
-                    np.ascontiguousarray(T.sign, dtype=np.float64), np.ascontiguousarray(T.XY[0]),
-                    np.ascontiguousarray(T.XY[1]), SAT_REL_TOL, _TOPO_EPS)
+    from numba.core.errors import NumbaError
+    try:
+        return compiled(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2,
+                        np.ascontiguousarray(T.sign, dtype=np.float64), np.ascontiguousarray(T.XY[0]),
+                        np.ascontiguousarray(T.XY[1]), SAT_REL_TOL, _TOPO_EPS)
+    except NumbaError:  # it compiles on first use: where it cannot, the numpy path (the same pairs)
+        return None
 
 
 def warm_up() -> None:
