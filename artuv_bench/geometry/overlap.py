@@ -2,7 +2,9 @@
 
 Candidates are the pairs of triangles whose bounding boxes overlap (a numpy
 uniform grid over the boxes with a sweep along x inside each cell; every pair's
-boxes tested directly when there are few triangles).  Pairs that share a UV edge
+boxes tested directly when there are few triangles).  Without groups, a compiled
+sweep (:mod:`.overlap_kernel`, numba) finds the candidates and makes the two
+tests below in one pass, with the same decisions.  Pairs that share a UV edge
 or a UV vertex (an index in ``F``) are mostly decided by an orientation test
 around the shared edge or vertex; the rest go through a vectorised
 separating-axis test that discards pairs that only touch, and shapely's exact
@@ -588,7 +590,8 @@ def overlapping_pairs(UV: np.ndarray, F: np.ndarray, rel_tol: float = OVERLAP_RE
 def _compiled_keys(T: _Triangles) -> np.ndarray | None:
     """The keys ``a * n + b`` of the pairs :meth:`_Triangles.measure` keeps from :func:`_box_pairs`'
     candidates (no groups, none needed), by the compiled sweep (:mod:`.overlap_kernel`); None without it
-    or when the bands would be too many."""
+    (numba missing, switched off, or unable to compile it).  The band height starts at the grid's cell
+    height and doubles until the bands hold at most ``_MAX_ENTRIES`` entries per triangle."""
     from .jit import kernel
 
     compiled = kernel("artuv_bench.geometry.overlap_kernel", "tested_pairs")
