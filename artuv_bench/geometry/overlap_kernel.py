@@ -67,7 +67,7 @@ def _topology_disjoint(a, b, c0, c1, c2, sign, Xf, Yf, eps, EU, EV, EW, AP, W1, 
     return False
 
 
-_topology_disjoint = _jit(_topology_disjoint)
+_topology_disjoint = _jit(_topology_disjoint, inline="always")
 
 
 def _sat_row(Xf, Yf, t, row):
@@ -92,7 +92,7 @@ def _sat_row(Xf, Yf, t, row):
     row[18] = max(ext_x, ext_y)
 
 
-_sat_row = _jit(_sat_row)
+_sat_row = _jit(_sat_row, inline="always")
 
 
 def _separated(RA, RB, rel_tol):
@@ -112,7 +112,7 @@ def _separated(RA, RB, rel_tol):
     return False
 
 
-_separated = _jit(_separated)
+_separated = _jit(_separated, inline="always")
 
 
 def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign, Xf, Yf,
