@@ -491,6 +491,46 @@ def test_hull_filter_keeps_every_hull_vertex_and_multipoints_from_wkb_are_shapel
         [a.wkb for a in shapely.oriented_envelope(mp)]
 
 
+def test_compiled_hull_filter_gives_the_numpy_mask(monkeypatch):
+    from artuv_bench.metrics import neatness_kernel  # noqa: F401  (numba present: the kernel compiles)
+
+    rng = np.random.default_rng(17)
+    pts, group = [], []
+    for g in range(200):
+        kind = g % 5
+        n = int(rng.integers(1, 80))
+        if kind == 0:
+            P = rng.normal(size=(n, 2))
+        elif kind == 1:  # a grid: ties for every extreme
+            P = rng.integers(0, 3, size=(n, 2)).astype(float)
+        elif kind == 2:  # collinear
+            P = np.outer(rng.random(n), [1.0, 2.0])
+        elif kind == 3:  # one point, repeated, with signed zeros
+            P = np.repeat([[0.0, -0.0]], n, axis=0)
+            P[::2] = [-0.0, 0.0]
+        else:  # nearly on the octagon's sides: inside the margin
+            t = rng.random(n)
+            P = np.c_[t, 1.0 - t] + rng.normal(scale=1e-12, size=(n, 2))
+        pts.append(P)
+        group += [g] * n
+    pts, group = np.concatenate(pts), np.array(group)
+    masks = []
+    for flag in ("0", "1"):
+        monkeypatch.setenv("ARTUV_BENCH_NUMBA", flag)
+        masks.append(N._hull_candidates(pts, group, 200))
+    assert masks[0].dtype == masks[1].dtype == bool
+    assert np.array_equal(masks[0], masks[1])
+    assert (~masks[0]).sum() > 100  # the filter drops points
+    for mesh in layouts():
+        U = mesh.corner_uv
+        labels = island_labels(halfedge_keys(weld(mesh.V)[0][mesh.F], U)[1])
+        rects = []
+        for flag in ("0", "1"):
+            monkeypatch.setenv("ARTUV_BENCH_NUMBA", flag)
+            rects.append(N.chart_rectangles(U, labels))
+        assert same_bytes(rects[0], rects[1]), mesh.name
+
+
 # ---------------------------------------------------------------- every metric
 
 

@@ -109,8 +109,16 @@ _HULL_MARGIN = 1e-9
 def _hull_candidates(pts: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
     """``(p,) bool``: the points of ``pts : (p, 2)`` (grouped by ``group : (p,)`` sorted, ``0..n-1``) that may lie
     on their group's convex hull: all but those strictly inside the octagon of the group's extreme points
-    in x, y, x + y and x - y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull."""
+    in x, y, x + y and x - y (Akl-Toussaint), which lies inside the hull.  Dropping them changes no hull.
+    Compiled (:mod:`.neatness_kernel`, the same mask) when numba is there and every point is finite."""
+    from ..geometry.jit import kernel
+
     x, y = pts[:, 0], pts[:, 1]
+    compiled = kernel("artuv_bench.metrics.neatness_kernel", "hull_candidates")
+    if compiled is not None and len(pts) and np.isfinite(pts).all():
+        start = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+        return compiled(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64),
+                        start, _HULL_MARGIN)
     start = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
 
     def extreme(v, reduce):
