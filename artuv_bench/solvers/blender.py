@@ -17,8 +17,8 @@ import numpy as np
 
 from ..errors import UnwrapError, require
 
-_BPY = None  # the module, once the scene is reset
-_CALL = []   # [_bpy.ops.call or None], looked up once
+_BPY = None       # the module, once the scene is reset
+_OPS_CALL = None  # _bpy.ops.call (None where it is missing), looked up with the module
 
 
 def _clean_inherited_path() -> None:
@@ -39,11 +39,12 @@ def _clean_inherited_path() -> None:
 
 
 def _bpy():
-    global _BPY
+    global _BPY, _OPS_CALL
     if _BPY is None:
         _clean_inherited_path()
         bpy = require("bpy", "Blender's UV operators (Minimum Stretch, the Blender methods, the concave packer)")
         bpy.ops.wm.read_factory_settings(use_empty=True)
+        _OPS_CALL = _raw_call()
         _BPY = bpy
     return _BPY
 
@@ -64,13 +65,10 @@ def operator(idname: str, **props) -> set:
     ``bpy.ops`` itself calls; where it is missing, ``bpy.ops`` is used.
     """
     bpy = _bpy()
-    if not _CALL:
-        _CALL.append(_raw_call())
-    call = _CALL[0]
-    if call is None:
+    if _OPS_CALL is None:
         module, name = idname.split(".")
         return getattr(getattr(bpy.ops, module), name)(**props)
-    return call(idname, props)
+    return _OPS_CALL(idname, props)
 
 
 def _raw_call():
