@@ -20,12 +20,13 @@ def hull_candidates(x, y, start, margin):
     keep = np.empty(p, dtype=np.bool_)
     ox = np.empty(8)
     oy = np.empty(8)
+    best = np.empty(8)
+    at = np.empty(8, dtype=np.int64)
     for g in range(n):
         lo = start[g]
         hi = start[g + 1] if g + 1 < n else p
         # the extremes, counter-clockwise: min x, min x+y, min y, max x-y, max x, max x+y, max y, min x-y
-        best = np.empty(8)
-        at = np.full(8, lo)
+        at[:] = lo
         for r in range(lo, hi):
             xs, ys = x[r], y[r]
             v0, v1, v2, v3 = xs, xs + ys, ys, xs - ys
