@@ -464,23 +464,30 @@ def test_neatness_fast_paths_equal_the_straightforward_ones():
             assert np.float64(got).tobytes() == np.float64(want).tobytes(), mesh.name
 
 
-def test_hull_filter_keeps_every_hull_vertex_and_multipoints_from_wkb_are_shapelys():
-    rng = np.random.default_rng(9)
+def grouped_points(seed: int, n_groups: int, max_n: int, kinds: list):
+    """``(pts, group)``: ``n_groups`` groups of 1 to ``max_n - 1`` points, group ``g`` made by
+    ``kinds[g % len(kinds)](rng, n)``."""
+    rng = np.random.default_rng(seed)
     pts, group = [], []
-    for g in range(40):
-        kind = g % 4
-        n = int(rng.integers(1, 60))
-        if kind == 0:
-            P = rng.normal(size=(n, 2))
-        elif kind == 1:  # a square's corners and edges: extremes shared by two directions
-            P = rng.integers(0, 3, size=(n, 2)).astype(float)
-        elif kind == 2:  # collinear
-            P = np.outer(rng.random(n), [1.0, 2.0])
-        else:  # one point, repeated
-            P = np.repeat(rng.normal(size=(1, 2)), n, axis=0)
-        pts.append(P)
+    for g in range(n_groups):
+        n = int(rng.integers(1, max_n))
+        pts.append(kinds[g % len(kinds)](rng, n))
         group += [g] * n
-    pts, group = np.concatenate(pts), np.array(group)
+    return np.concatenate(pts), np.array(group)
+
+
+HULL_KINDS = [
+    lambda rng, n: rng.normal(size=(n, 2)),
+    lambda rng, n: rng.integers(0, 3, size=(n, 2)).astype(float),  # a grid: extremes shared by two directions
+    lambda rng, n: np.outer(rng.random(n), [1.0, 2.0]),             # collinear
+]
+
+
+def test_hull_filter_keeps_every_hull_vertex_and_multipoints_from_wkb_are_shapelys():
+    def one_point(rng, n):  # one point, repeated
+        return np.repeat(rng.normal(size=(1, 2)), n, axis=0)
+
+    pts, group = grouped_points(9, 40, 60, HULL_KINDS + [one_point])
     keep = N._hull_candidates(pts, group, 40)
     mp = shapely.multipoints(pts, indices=group)
     for g, hull in enumerate(shapely.convex_hull(mp)):
@@ -494,26 +501,16 @@ def test_hull_filter_keeps_every_hull_vertex_and_multipoints_from_wkb_are_shapel
 def test_compiled_hull_filter_gives_the_numpy_mask(monkeypatch):
     from artuv_bench.metrics import neatness_kernel  # noqa: F401  (numba present: the kernel compiles)
 
-    rng = np.random.default_rng(17)
-    pts, group = [], []
-    for g in range(200):
-        kind = g % 5
-        n = int(rng.integers(1, 80))
-        if kind == 0:
-            P = rng.normal(size=(n, 2))
-        elif kind == 1:  # a grid: ties for every extreme
-            P = rng.integers(0, 3, size=(n, 2)).astype(float)
-        elif kind == 2:  # collinear
-            P = np.outer(rng.random(n), [1.0, 2.0])
-        elif kind == 3:  # one point, repeated, with signed zeros
-            P = np.repeat([[0.0, -0.0]], n, axis=0)
-            P[::2] = [-0.0, 0.0]
-        else:  # nearly on the octagon's sides: inside the margin
-            t = rng.random(n)
-            P = np.c_[t, 1.0 - t] + rng.normal(scale=1e-12, size=(n, 2))
-        pts.append(P)
-        group += [g] * n
-    pts, group = np.concatenate(pts), np.array(group)
+    def signed_zeros(rng, n):  # one point, repeated, with signed zeros
+        P = np.repeat([[0.0, -0.0]], n, axis=0)
+        P[::2] = [-0.0, 0.0]
+        return P
+
+    def near_sides(rng, n):  # nearly on the octagon's sides: inside the margin
+        t = rng.random(n)
+        return np.c_[t, 1.0 - t] + rng.normal(scale=1e-12, size=(n, 2))
+
+    pts, group = grouped_points(17, 200, 80, HULL_KINDS + [signed_zeros, near_sides])
     masks = []
     for flag in ("0", "1"):
         monkeypatch.setenv("ARTUV_BENCH_NUMBA", flag)
