@@ -317,3 +317,33 @@ def test_sd_energies_of_many_charts_are_each_charts_sd_energy_bit_for_bit():
     assert [np.float64(g).tobytes() for g in got] == [np.float64(w).tobytes() for w in want]
     assert np.isinf(got[2]) and np.isnan(got[4]) and np.isfinite(got[0])
     assert sd_energies([], [], []) == []
+
+
+def test_the_reused_chart_mesh_keeps_nothing_from_the_chart_before():
+    # every chart is built into the holder object's one mesh (clear_geometry, then refilled): a
+    # chart unwrapped after another with seams and preloaded UVs gets the bits it gets first, and
+    # no mesh is left behind per call
+    import bpy
+
+    from artuv_bench.solvers import blender
+
+    m = bent_strip()
+    first = _bits(blender.minimum_stretch(m.V, m.F, 10)[0])
+    meshes = len(bpy.data.meshes)
+    P, F = grid(7, 5)
+    V = np.c_[P, np.sin(3 * P[:, 0])]
+    seams = np.array([[i, i + 1] for i in range(0, 6)])  # a cut along the first row
+
+    def angle_based(bpy):
+        blender.operator("uv.unwrap", method="ANGLE_BASED", margin=0.0)
+
+    other = blender.uv_operator(V, F, angle_based, seams=seams, loop_uv=np.full((F.size, 2), 0.5))
+    assert np.isfinite(other).all() and np.ptp(other, axis=0).min() > 0
+    again = _bits(blender.minimum_stretch(m.V, m.F, 10)[0])
+    assert again == first
+    assert len(bpy.data.meshes) == meshes
+    me = bpy.data.objects["artuv_chart"].data
+    assert len(me.uv_layers) == 1 and len(me.polygons) == len(m.F)
+    seam = np.zeros(len(me.edges), dtype=bool)
+    me.edges.foreach_get("use_seam", seam)
+    assert not seam.any()

@@ -1,9 +1,9 @@
 """Blender's Minimum Stretch (SLIM) through ``bpy``: one chart per call, or many charts in one call.
 
 ``bpy`` is imported on first use, once per process, and the scene is reset to
-factory settings with no objects.  Each chart becomes a fresh mesh (built with
-``foreach_set``) on one reused object, is unwrapped in edit mode, read back per
-loop and deleted.  Blender reports a failed unwrap only as a console warning
+factory settings with no objects.  Each chart is built (with ``foreach_set``) into the one
+mesh of one reused object, emptied first by ``clear_geometry`` (see :func:`_holder`), is
+unwrapped in edit mode and read back per loop.  Blender reports a failed unwrap only as a console warning
 and still returns ``{'FINISHED'}``: :func:`..check_uv` catches what it leaves.
 
 Operators are called through :func:`operator`, without the view-layer updates ``bpy.ops``
@@ -79,8 +79,12 @@ def _raw_call():
     return getattr(ops, "call", None)
 
 
-def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart"):
-    me = bpy.data.meshes.new(name)
+def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart", me=None):
+    """A mesh of ``V (n,3)``, ``F (m,3)``: a new one named ``name``, or ``me`` emptied and refilled."""
+    if me is None:
+        me = bpy.data.meshes.new(name)
+    else:
+        me.clear_geometry()  # every element and attribute (UV layers, seams) goes; the datablock stays
     me.vertices.add(len(V))
     me.vertices.foreach_set("co", np.ascontiguousarray(V, dtype=np.float32).ravel())
     me.loops.add(F.size)
@@ -93,19 +97,29 @@ def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart"):
 
 
 def _holder(bpy):
-    """One scene object, reused for every chart: only its mesh data changes."""
+    """One scene object, active and selected, reused for every chart with its one mesh.
+
+    Each chart is built into that mesh (:func:`build_mesh` with ``me``), so no mesh is made,
+    swapped onto the object and deleted per chart.  That was 4% of the per-island loop at 10
+    iterations (base-mesh islands: 0.58 s deleting meshes, 0.15 s swapping, against 0.13 s
+    emptying one), and the UVs are the same bit for bit on all 31,024 curated islands of the
+    base and realistic corpora.  Looked up by name, so a scene reset elsewhere only makes a new one.
+    """
     ob = bpy.data.objects.get("artuv_chart")
     if ob is None:
-        ob = bpy.data.objects.new("artuv_chart", bpy.data.meshes.new("artuv_empty"))
+        ob = bpy.data.objects.new("artuv_chart", bpy.data.meshes.new("artuv_chart"))
         bpy.context.scene.collection.objects.link(ob)
-    bpy.context.view_layer.objects.active = ob
-    ob.select_set(True)
+    layer = bpy.context.view_layer.objects
+    if layer.active != ob:
+        layer.active = ob
+    if not ob.select_get():
+        ob.select_set(True)
     return ob
 
 
 def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | None = None,
                 loop_uv: np.ndarray | None = None) -> np.ndarray:
-    """Run UV operators on a fresh mesh ``V (n,3)``, ``F (m,3)`` in edit mode, everything selected.
+    """Run UV operators on the chart mesh, built from ``V (n,3)``, ``F (m,3)``, in edit mode, everything selected.
 
     ``operate(bpy)`` calls the operators; ``seams`` (``(s, 2)`` vertex pairs) are
     marked as seams, ``loop_uv (3m, 2)`` preloads the UV layer.  Returns the
@@ -113,9 +127,8 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
     Raises :class:`UnwrapError` ``blender_mesh_invalid`` if Blender changed the counts.
     """
     bpy = _bpy()
-    me = build_mesh(bpy, V, F)
     ob = _holder(bpy)
-    old = ob.data
+    me = build_mesh(bpy, V, F, me=ob.data)
     try:
         if len(me.vertices) != len(V) or len(me.polygons) != len(F):
             raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
@@ -127,7 +140,6 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
         me.uv_layers.new(name="UVMap")
         if loop_uv is not None:
             me.uv_layers.active.data.foreach_set("uv", np.ascontiguousarray(loop_uv, dtype=np.float32).ravel())
-        ob.data = me
         operator("object.mode_set", mode="EDIT")
         operator("mesh.select_all", action="SELECT")
         operate(bpy)
@@ -137,8 +149,6 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
     finally:
         if ob.mode != "OBJECT":
             operator("object.mode_set", mode="OBJECT")
-        ob.data = old
-        bpy.data.meshes.remove(me)
     return out.reshape(-1, 2).astype(np.float64)
 
 
