@@ -347,3 +347,93 @@ def test_the_reused_chart_mesh_keeps_nothing_from_the_chart_before():
     seam = np.zeros(len(me.edges), dtype=bool)
     me.edges.foreach_get("use_seam", seam)
     assert not seam.any()
+
+
+# --- one round for a whole shard (unwrap_each): Python's work around the calls done once --------
+
+def _verdict(fn):
+    try:
+        out = fn()
+    except Exception as exc:  # noqa: BLE001
+        return type(exc).__name__, getattr(exc, "reason", None), str(exc)
+    return "ok", _bits(out) if isinstance(out, np.ndarray) else out
+
+
+def _check_cases():
+    P, F = grid(3)
+    good = P * [2.0, 1.0]
+    nan, inf = good.copy(), good.copy()
+    nan[4, 0], inf[2, 1] = np.nan, np.inf
+    flat_v = good.copy()
+    flat_v[:, 1] = 0.25                       # collapsed in v only
+    line = np.c_[P[:, 0], 2 * P[:, 0]]         # an extent in both axes, every face of zero area
+    tiny = good * 1e-30                        # collapsed in both
+    return [(good, F), (nan, F), (flat_v, F), (good + 5.0, F), (inf, F), (line, F), (tiny, F),
+            (np.zeros((0, 2)), F[:0]), (good, F[:0]), (good[:3], F),          # empty, no faces, out of range
+            (good.astype(np.float32), F), (good[::-1] * [1.0, -3.0], F)]
+
+
+def test_check_uvs_gives_every_chart_check_uv_verdict():
+    from artuv_bench.solvers import check_uvs
+
+    cases = _check_cases()
+    got = check_uvs([uv for uv, _ in cases], [F for _, F in cases], "blender")
+    want = [_verdict(lambda uv=uv, F=F: check_uv(uv, F, "blender")) for uv, F in cases]
+    assert [_verdict(lambda e=e: (_ for _ in ()).throw(e)) if e is not None else None for e in got] == \
+        [None if w[0] == "ok" else w for w in want]
+    assert sum(w[0] == "ok" for w in want) == 4  # (the cases cover both outcomes)
+
+
+def test_vertex_uvs_gives_every_chart_its_own_gathering():
+    from artuv_bench.solvers.blender import _vertex_uv_checked, vertex_uvs
+
+    rng = np.random.default_rng(3)
+    charts, loops = [], []
+    for n_side in (2, 3, 4):
+        P, F = grid(n_side)
+        V = np.c_[P, np.zeros(len(P))]
+        uv = rng.random((len(P), 2))
+        charts.append((V, F))
+        loops.append(uv[F.ravel()])
+    split = loops[1].copy()
+    split[5] += 1e-3                           # one loop away from its vertex's other loops
+    nan = loops[2].copy()
+    nan[7] = np.nan
+    near = loops[0].copy()
+    near[3] += 1e-7                            # within the tolerance
+    V0, F0 = charts[0]
+    cases = charts + [charts[1], charts[2], charts[0], (V0[:2], F0), (V0, F0[:0])]
+    cl = loops + [split, nan, near, loops[0], np.zeros((0, 2))]
+    got = vertex_uvs(cases, cl)
+    want = [_verdict(lambda V=V, F=F, lu=lu: _vertex_uv_checked(len(V), F, lu)) for (V, F), lu in zip(cases, cl)]
+    assert [_verdict(lambda g=g: (_ for _ in ()).throw(g)) if isinstance(g, Exception) else ("ok", _bits(g))
+            for g in got] == want
+    assert [w[0] for w in want] == ["ok"] * 3 + ["UnwrapError", "ok", "ok", "IndexError", "ok"]
+
+
+def test_one_round_of_a_shard_is_each_charts_unwrap_chart():
+    # the one-round Blender path (the calls in order, the checks and energies over the shard) gives
+    # every chart unwrap_chart's layout, energy and reason, a failing chart among them
+    from artuv_bench.curate.unwrap import shard_frames
+    from artuv_bench.solvers import unwrap_each
+
+    m = bent_strip()
+    charts = [sheet(), tetrahedron(), (m.V, m.F), sheet(5, 4, lift=0.7),
+              (np.zeros((3, 3)), np.array([[0, 1, 2]]))]  # a single point (Blender's solve fails, see below)
+    each, seconds = unwrap_each(charts, "blender", 10, 0.0, frames=shard_frames(charts))
+    assert len(seconds) == len(charts) and all(s >= 0 for s in seconds)
+    kinds = []
+    for (V, F), got in zip(charts, each):
+        want = _verdict(lambda V=V, F=F: unwrap_chart(V, F, "blender", 10, 0.0))
+        if isinstance(got, Exception):
+            kinds.append(got.reason)
+            assert (type(got).__name__, got.reason, str(got)) == want
+            continue
+        kinds.append("ok")
+        ref = unwrap_chart(V, F, "blender", 10, 0.0)
+        assert _bits(got.uv) == _bits(ref.uv) and got.iterations == ref.iterations == 10
+        assert np.float64(got.energy).tobytes() == np.float64(sd_energy(V, F, ref.uv)).tobytes()
+        assert got.rounds == [(10, got.energy)] and not got.converged and np.isnan(got.rel_change)
+    # Blender "fails to solve" the point, and leaves the new layer's default UVs, which are a layout:
+    # both paths keep it (its energy is NaN, no face of it counts)
+    assert kinds == ["ok", "blender_split_vertex", "ok", "ok", "ok"] and np.isnan(each[4].energy)

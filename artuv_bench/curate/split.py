@@ -28,9 +28,13 @@ GEOMETRY_FIELDS = [
 
 def island_arrays(row: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(V (n,3), F (m,3), UV (n,2))`` of a split row."""
+    return (*island_mesh(row), np.asarray(row["uv"], dtype=np.float64).reshape(-1, 2))
+
+
+def island_mesh(row: dict) -> tuple[np.ndarray, np.ndarray]:
+    """``(V (n,3), F (m,3))`` of a split row (its ``vertices`` and ``faces``)."""
     return (np.asarray(row["vertices"], dtype=np.float64).reshape(-1, 3),
-            np.asarray(row["faces"], dtype=np.int64).reshape(-1, 3),
-            np.asarray(row["uv"], dtype=np.float64).reshape(-1, 2))
+            np.asarray(row["faces"], dtype=np.int64).reshape(-1, 3))
 
 
 def island_id(object_id: str, primitive: int, island: int) -> str:

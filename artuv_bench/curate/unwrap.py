@@ -21,14 +21,17 @@ import time
 import numpy as np
 import pyarrow as pa
 
-from ..solvers import ChartUV, NotConverged, UnwrapError, sd_energies, unwrap_chart, unwrap_charts
+from ..solvers import NotConverged, UnwrapError, unwrap_charts, unwrap_each
 from .base import STATUS_FIELDS, Stage, StageResult, ok_rows, status
 
 BATCH_SCHEMA = pa.schema([
     ("call", pa.int32()), ("iterations", pa.int32()), ("islands", pa.int32()), ("faces", pa.int64()),
     ("call_seconds", pa.float64()), ("seconds", pa.float64()),
 ])
-from .split import island_arrays
+from .split import island_mesh
+
+#: the split columns the stage reads
+_COLUMNS = ("island_id", "object_id", "vertices", "faces")
 
 
 class Unwrap(Stage):
@@ -49,34 +52,12 @@ class Unwrap(Stage):
         c = cfg["unwrap"]
         keep = set(ok_rows(inputs["filter"])["island_id"]) if len(inputs["filter"]) else set()
         split = inputs["split"]
-        records = split[split["island_id"].isin(keep)].to_dict("records")
+        records = split.loc[split["island_id"].isin(keep), list(_COLUMNS)].to_dict("records")
         if c.get("batch") and c["backend"] == "blender" and records:
             return self._batched(records, c)
-        charts = [island_arrays(r)[:2] for r in records]
-        frames = shard_frames(charts)
-        defer = c["tolerance"] <= 0  # one round: the energies are only recorded, so all are computed at once
-        results, seconds = [], []
-        for (V, F), fr in zip(charts, frames):
-            t0 = time.perf_counter()
-            try:
-                res = unwrap_chart(V, F, c["backend"], c["iterations"], c["tolerance"], c["first_round"],
-                                   frames=fr, defer_energy=defer and fr is not None)
-            except Exception as exc:  # an UnwrapError, or a solver crash that must not stop the shard
-                res = exc
-            results.append(res)
-            seconds.append(time.perf_counter() - t0)
-        if defer:
-            t0 = time.perf_counter()
-            # (a chart without frames, whose corners cannot be gathered, had its energy, or its failure, inside its try)
-            done = [i for i, res in enumerate(results) if isinstance(res, ChartUV) and frames[i] is not None]
-            for i, e in zip(done, sd_energies([charts[i] for i in done], [results[i].uv for i in done],
-                                              [frames[i] for i in done])):
-                results[i].energy = e
-                results[i].rounds = [(results[i].iterations, e)]
-            faces = sum(len(charts[i][1]) for i in done) or 1
-            share = time.perf_counter() - t0
-            for i in done:  # the energies' time, shared by faces
-                seconds[i] += share * len(charts[i][1]) / faces
+        charts = [island_mesh(r) for r in records]
+        results, seconds = unwrap_each(charts, c["backend"], c["iterations"], c["tolerance"], c["first_round"],
+                                       frames=shard_frames(charts))
         rows, timings = [], []
         for r, res, secs in zip(records, results, seconds):
             row, call = _row(r, c["backend"], res)
@@ -86,7 +67,7 @@ class Unwrap(Stage):
 
     def _batched(self, records, c):
         t0 = time.perf_counter()
-        charts = [island_arrays(r)[:2] for r in records]
+        charts = [island_mesh(r) for r in records]
         try:
             results, calls = unwrap_charts(charts, c["iterations"], c["tolerance"], c["first_round"])
         except Exception as exc:  # the batched call itself crashed: every island gets the crash

@@ -112,6 +112,50 @@ def check_uv(uv: np.ndarray, F: np.ndarray, backend: str) -> np.ndarray:
     return uv
 
 
+def check_uvs(uvs: list, faces: list, backend: str) -> list:
+    """:func:`check_uv` of every layout ``uv (n_i, 2)`` of the charts ``F (m_i, 3)``: per chart ``None``
+    (a layout) or the exception :func:`check_uv` raises.
+
+    The charts with vertices and faces, whose faces index their own vertices, are checked in one
+    pass over all of them.  Each test is per UV or per face, and each chart's reductions (all,
+    min, max, any) are exact, so every chart gets the verdict of its own call, in its order, extent
+    included.  The others are given to :func:`check_uv` one by one.
+    """
+    out: list = [None] * len(uvs)
+    together = []
+    for k, (uv, F) in enumerate(zip(uvs, faces)):
+        F = np.asarray(F)
+        if (isinstance(uv, np.ndarray) and uv.dtype == np.float64 and uv.ndim == 2 and len(uv) and F.size
+                and F.min() >= 0 and F.max() < len(uv)):
+            together.append(k)
+            continue
+        try:
+            check_uv(uv, F, backend)
+        except Exception as exc:  # noqa: BLE001 (returned, for the caller to record)
+            out[k] = exc
+    if not together:
+        return out
+    n = np.array([len(uvs[k]) for k in together], dtype=np.int64)
+    m = np.array([len(faces[k]) for k in together], dtype=np.int64)
+    at = np.r_[0, np.cumsum(n)]
+    U = np.concatenate([uvs[k] for k in together])
+    G = np.concatenate([np.asarray(faces[k]) + o for k, o in zip(together, at[:-1])])
+    vs, fs = at[:-1], np.r_[0, np.cumsum(m)[:-1]]
+    finite = np.logical_and.reduceat(np.isfinite(U).all(axis=1), vs)
+    extent = np.maximum.reduceat(U, vs) - np.minimum.reduceat(U, vs)
+    with np.errstate(invalid="ignore", over="ignore"):
+        some = np.logical_or.reduceat(np.abs(signed_areas_2d(U, G)) > 0, fs)
+    for j, k in enumerate(together):
+        if not finite[j]:
+            out[k] = UnwrapError(f"{backend}_nan", "the solver returned NaN or Inf UVs")
+        elif extent[j].min() <= UV_COLLAPSED_EXTENT:
+            out[k] = UnwrapError(f"{backend}_failed",
+                                 f"UVs collapsed (extent {extent[j].tolist()}): the unwrap did not run")
+        elif not some[j]:
+            out[k] = UnwrapError(f"{backend}_failed", "every UV triangle has zero area")
+    return out
+
+
 def schedule(iterations: int, tolerance: float, first_round: int = 10) -> list[int]:
     """Total iterations after each round: ``[iterations]`` for a fixed budget, else doubling."""
     iterations = int(iterations)
@@ -169,6 +213,74 @@ def unwrap_chart(V: np.ndarray, F: np.ndarray, backend: str = "blender", iterati
     if tolerance > 0 and not res.converged:
         raise NotConverged(res, tolerance)
     return res
+
+
+def unwrap_each(charts: list[tuple[np.ndarray, np.ndarray]], backend: str = "blender", iterations: int = 10,
+                tolerance: float = 0.0, first_round: int = 10, frames: list | None = None) -> tuple[list, list]:
+    """:func:`unwrap_chart` of every chart ``(V, F)``, in order: ``(results, seconds)``, per chart a
+    :class:`ChartUV` or the exception raised instead (a chart that fails does not stop the
+    others), and the seconds it took.
+
+    ``frames``: per chart its :func:`~artuv_bench.metrics.jacobian.triangle_frames` (or None).
+    With a fixed budget (``tolerance <= 0``: one round) no energy decides anything, so the
+    energies are computed at the end, for all charts at once (:func:`sd_energies`), and their
+    time is shared by faces.  With Blender, the solves are then :func:`.blender.minimum_stretch_each`
+    (one call per chart, in order) and the layouts are checked in one pass (:func:`check_uvs`),
+    so that what Python does around Blender's calls is done once per shard, not once per chart;
+    every result, reason and message is the one :func:`unwrap_chart` gives, bit for bit.
+    """
+    frames = [None] * len(charts) if frames is None else frames
+    one_round = tolerance <= 0
+    if backend == "blender" and one_round and charts and all(fr is not None for fr in frames):
+        return _blender_one_round(charts, schedule(iterations, tolerance, first_round)[0], frames)
+    results, seconds = [], []
+    for (V, F), fr in zip(charts, frames):
+        t0 = time.perf_counter()
+        try:
+            res = unwrap_chart(V, F, backend, iterations, tolerance, first_round, frames=fr,
+                               defer_energy=one_round and fr is not None)
+        except Exception as exc:  # noqa: BLE001 (an UnwrapError, or a solver crash: recorded per chart)
+            res = exc
+        results.append(res)
+        seconds.append(time.perf_counter() - t0)
+    if one_round:
+        # (a chart without frames, whose corners cannot be gathered, had its energy, or its failure, inside its try)
+        _deferred_energies(charts, results, frames, seconds, [i for i, res in enumerate(results)
+                                                              if isinstance(res, ChartUV) and frames[i] is not None])
+    return results, seconds
+
+
+def _blender_one_round(charts: list, k: int, frames: list) -> tuple[list, list]:
+    from .blender import minimum_stretch_each
+
+    solved = minimum_stretch_each(charts, k)
+    seconds = [0.0 if isinstance(r, Exception) else r[2] for r in solved]
+    t0 = time.perf_counter()
+    ok = [i for i, r in enumerate(solved) if not isinstance(r, Exception)]
+    errors = check_uvs([solved[i][0] for i in ok], [charts[i][1] for i in ok], "blender")
+    results: list = list(solved)
+    for i, err in zip(ok, errors):
+        results[i] = err if err is not None else ChartUV(solved[i][0], solved[i][1], k)
+    _share(charts, ok, seconds, time.perf_counter() - t0)
+    _deferred_energies(charts, results, frames, seconds, [i for i in ok if isinstance(results[i], ChartUV)])
+    return results, seconds
+
+
+def _deferred_energies(charts: list, results: list, frames: list, seconds: list, done: list) -> None:
+    """The energies of the one-round results ``done``, computed at once; their time shared by faces."""
+    t0 = time.perf_counter()
+    for i, e in zip(done, sd_energies([charts[i] for i in done], [results[i].uv for i in done],
+                                      [frames[i] for i in done])):
+        results[i].energy = e
+        results[i].rounds = [(results[i].iterations, e)]
+    _share(charts, done, seconds, time.perf_counter() - t0)
+
+
+def _share(charts: list, which: list, seconds: list, spent: float) -> None:
+    """Add ``spent`` seconds to the charts ``which``, shared by their faces."""
+    faces = sum(len(charts[i][1]) for i in which) or 1
+    for i in which:
+        seconds[i] += spent * len(charts[i][1]) / faces
 
 
 #: most charts per Blender call: above 1024 islands Blender's packer also tries arbitrary turns

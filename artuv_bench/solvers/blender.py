@@ -90,10 +90,24 @@ def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart", me=None):
     me.loops.add(F.size)
     me.loops.foreach_set("vertex_index", np.ascontiguousarray(F, dtype=np.int32).ravel())
     me.polygons.add(len(F))
-    me.polygons.foreach_set("loop_start", np.arange(0, F.size, 3, dtype=np.int32))
-    me.polygons.foreach_set("loop_total", np.full(len(F), 3, dtype=np.int32))
+    starts, threes = _triangle_loops(len(F))
+    me.polygons.foreach_set("loop_start", starts)
+    me.polygons.foreach_set("loop_total", threes)
     me.update(calc_edges=True)
     return me
+
+
+_LOOPS = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
+
+
+def _triangle_loops(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """``loop_start`` ``0, 3, 6, ...`` and ``loop_total`` ``3, 3, ...`` of ``m`` triangles: views of
+    arrays kept for the largest mesh so far, not two new arrays per chart."""
+    global _LOOPS
+    if len(_LOOPS[0]) < m:
+        size = max(m, 2 * len(_LOOPS[0]), 1024)
+        _LOOPS = (np.arange(0, 3 * size, 3, dtype=np.int32), np.full(size, 3, dtype=np.int32))
+    return _LOOPS[0][:m], _LOOPS[1][:m]
 
 
 def _holder(bpy):
@@ -169,14 +183,87 @@ def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple
     The chart is a mesh of its own, so its boundary (the island boundary) is the
     only cut Blender sees; no interior edge is a seam.
     """
-    timing = {}
-    loop_uv = uv_operator(V, F, _timed_minimum_stretch(iterations, timing))
-    uv = np.zeros((len(V), 2))
-    uv[F.ravel()] = loop_uv
-    if np.abs(uv[F.ravel()] - loop_uv).max(initial=0.0) > 1e-6:
-        raise UnwrapError("blender_split_vertex", "a chart vertex received two UVs (the chart is not a disk)")
-    return uv, timing["s"]
+    res = minimum_stretch_each([(V, F)], iterations)[0]
+    if isinstance(res, Exception):
+        raise res
+    return res[0], res[1]
 
+
+def minimum_stretch_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10) -> list:
+    """:func:`minimum_stretch` of every chart ``(V, F)``, one Blender call each, in order: per chart
+    ``(uv (n, 2), seconds inside bpy.ops.uv.unwrap, seconds of its whole call)``, or the exception
+    its call raised (a failed call does not stop the others).
+
+    The calls are those of :func:`minimum_stretch`, in the same order.  Only the reading back is
+    shared: the per-loop UVs of all charts are gathered to their vertices and checked for a vertex
+    with two UVs in one pass (:func:`vertex_uvs`), which gives each chart the bits and the
+    verdict of its own pass.
+    """
+    loops, out = [], []
+    for V, F in charts:
+        timing = {}
+        t0 = time.perf_counter()
+        try:
+            loops.append(uv_operator(V, F, _timed_minimum_stretch(iterations, timing)))
+        except Exception as exc:  # noqa: BLE001 (returned, for the caller to record)
+            loops.append(exc)
+        out.append((timing.get("s", 0.0), time.perf_counter() - t0))
+    done = [i for i, lu in enumerate(loops) if not isinstance(lu, Exception)]
+    uvs = vertex_uvs([charts[i] for i in done], [loops[i] for i in done])
+    res = list(loops)
+    for i, uv in zip(done, uvs):
+        res[i] = uv if isinstance(uv, Exception) else (uv, *out[i])
+    return res
+
+
+def vertex_uvs(charts: list, loop_uvs: list) -> list:
+    """Per chart ``(V (n, 3), F (m, 3))`` and its loop UVs ``(3m, 2)``: the UV of each vertex ``(n, 2)``
+    (the last of its loops), or the :class:`UnwrapError` ``blender_split_vertex`` when one of its
+    loops is more than 1e-6 away from it (the chart is not a disk for Blender), or the exception
+    the gathering raised (an index outside the chart).
+
+    Charts whose faces index their own vertices, none empty, are done in one pass over all of
+    them: each value is per loop or per vertex and the largest gap per chart is exact, so each
+    chart gets the bits and the verdict of its own pass, which the others get one by one.
+    """
+    out: list = [None] * len(charts)
+    together = []
+    for i, ((V, F), lu) in enumerate(zip(charts, loop_uvs)):
+        F = np.asarray(F)
+        if F.size and len(V) and F.min() >= 0 and F.max() < len(V) and len(lu) == F.size:
+            together.append(i)
+            continue
+        try:  # one by one: an empty chart, or one whose gathering raises
+            out[i] = _vertex_uv_checked(len(V), F, lu)
+        except Exception as exc:  # noqa: BLE001 (returned, for the caller to record)
+            out[i] = exc
+    if together:
+        n = np.array([len(charts[i][0]) for i in together], dtype=np.int64)
+        m3 = np.array([np.asarray(charts[i][1]).size for i in together], dtype=np.int64)
+        at = np.r_[0, np.cumsum(n)]
+        gF = np.concatenate([np.asarray(charts[i][1]).reshape(-1) + o for i, o in zip(together, at[:-1])])
+        L = np.concatenate([loop_uvs[i] for i in together])
+        uv = np.zeros((int(at[-1]), 2))
+        uv[gF] = L
+        gap = np.maximum.reduceat(np.abs(uv[gF] - L).max(axis=1), np.r_[0, np.cumsum(m3)[:-1]])
+        for k, i in enumerate(together):
+            out[i] = _split(gap[k]) or uv[at[k]:at[k + 1]]
+    return out
+
+
+def _vertex_uv_checked(n: int, F: np.ndarray, loop_uv: np.ndarray) -> np.ndarray:
+    uv = np.zeros((n, 2))
+    uv[F.ravel()] = loop_uv
+    err = _split(np.abs(uv[F.ravel()] - loop_uv).max(initial=0.0))
+    if err:
+        raise err
+    return uv
+
+
+def _split(gap: float) -> UnwrapError | None:
+    if gap > 1e-6:  # (NaN is not: a NaN layout is refused by check_uv)
+        return UnwrapError("blender_split_vertex", "a chart vertex received two UVs (the chart is not a disk)")
+    return None
 
 
 def normalise_like_single(uv: np.ndarray) -> np.ndarray:
