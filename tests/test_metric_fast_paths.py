@@ -543,3 +543,41 @@ def test_metrics_of_overlapping_layouts_equal_with_the_straightforward_pair_sear
     assert any(v["overlap_pct"] > 0 for v in fast)
     for m, a, b in zip(meshes, fast, plain):
         assert {k: np.float64(v).tobytes() for k, v in a.items()} == {k: np.float64(v).tobytes() for k, v in b.items()}, m.name
+
+
+def _faces_to_measure(rng, m=4000):
+    """Corner positions and UVs: random faces, and among them degenerate (repeated corner, collinear,
+    tiny), huge, NaN and Inf ones, in 3D and in UV."""
+    X = rng.standard_normal((m, 3, 3)) * rng.uniform(1e-3, 1e3, (m, 1, 1))
+    U = rng.standard_normal((m, 3, 2)) * rng.uniform(1e-3, 1e3, (m, 1, 1))
+    k = m // 20
+    X[:k, 1] = X[:k, 0]                                    # a repeated corner
+    X[k:2 * k, 2] = 0.5 * (X[k:2 * k, 0] + X[k:2 * k, 1])  # collinear
+    X[2 * k:3 * k] *= 1e-160                               # tiny: products underflow
+    X[3 * k:4 * k] *= 1e150                                # huge: products overflow
+    X[4 * k, 0, 1], X[4 * k + 1, 2, 2] = np.nan, np.inf
+    U[5 * k:6 * k, 2] = U[5 * k:6 * k, 1]                  # a UV-degenerate face
+    U[6 * k:7 * k] = -0.0                                  # all signed zeros
+    U[7 * k, 1, 0], U[7 * k + 1, 0, 1], U[7 * k + 2, 2, 0] = np.nan, np.inf, -np.inf
+    U[8 * k:9 * k] *= 1e300
+    return X, U
+
+
+def test_compiled_jacobians_give_the_numpy_bits(monkeypatch):
+    # triangle_frames, face_jacobians and singular_values: one compiled pass per face, numpy's bits
+    from artuv_bench.metrics import jacobian as Jm
+
+    X, U = _faces_to_measure(np.random.default_rng(11))
+    got = {}
+    for flag in ("0", "1"):
+        monkeypatch.setenv("ARTUV_BENCH_NUMBA", flag)
+        with np.errstate(all="ignore"):
+            fr = Jm.triangle_frames(X)
+            J, valid = Jm.face_jacobians(X, U, frames=fr)
+            J2, valid2 = Jm.face_jacobians(X, U[:, :, ::-1])  # strided UVs, frames computed inside
+            sv = Jm.singular_values(J)
+        got[flag] = (*fr, J, valid, J2, valid2, *sv)
+    assert same_bytes(got["0"], got["1"])
+    a, b, c, tw, ok, J, valid = got["1"][:7]
+    assert 0 < ok.sum() < len(ok) and 0 < valid.sum() < ok.sum()  # every kind of face was there
+    assert np.isnan(J[~valid]).all()

@@ -25,6 +25,9 @@ def triangle_frames(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     the face area, and whether the 3D triangle is finite and not degenerate.
     """
     X = np.asarray(X, dtype=np.float64)
+    out = _compiled("triangle_frames", X, AREA_EPS) if X.ndim == 3 and X.shape[1:] == (3, 3) else None
+    if out is not None:
+        return out
     e1, e2 = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
     a = np.linalg.norm(e1, axis=1)
     twice_area = np.linalg.norm(np.cross(e1, e2), axis=1)
@@ -48,6 +51,10 @@ def face_jacobians(X: np.ndarray, U: np.ndarray, frames: tuple | None = None) ->
     """
     a, b, c, _, ok = triangle_frames(X) if frames is None else frames
     U = np.asarray(U, dtype=np.float64)
+    out = _compiled("face_jacobians", *(np.asarray(v, dtype=np.float64) for v in (a, b, c)),
+                    np.asarray(ok, dtype=bool), U) if U.ndim == 3 and U.shape[1:] == (3, 2) else None
+    if out is not None:
+        return out
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         d = U[:, 1:] - U[:, :1]           # (m, 2 edges, 2 uv)
         J = np.empty((len(U), 2, 2))
@@ -67,6 +74,9 @@ def singular_values(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     and ``sigma2 = |det| / sigma1`` (more accurate than ``||(E,H)| - |(F,G)||``).
     NaN rows stay NaN.
     """
+    out = _compiled("singular_values", J) if J.dtype == np.float64 and J.ndim == 3 and J.shape[1:] == (2, 2) else None
+    if out is not None:
+        return out
     p, q, r, s = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
     s1 = np.hypot((p + s) / 2, (r - q) / 2) + np.hypot((p - s) / 2, (r + q) / 2)
     det = p * s - q * r
@@ -74,6 +84,21 @@ def singular_values(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s2 = np.where(s1 > 0, np.abs(det) / s1, 0.0)
     s2 = np.where(np.isnan(s1), np.nan, np.minimum(s2, s1))
     return s1, s2, det
+
+
+def _compiled(name: str, *args):
+    """``name(*args)`` of :mod:`.jacobian_kernel` (the numpy code's bits, in one pass per face), or None
+    where kernels are off, numba is missing or it cannot compile it (then the numpy code runs)."""
+    from ..geometry.jit import kernel
+
+    fn = kernel("artuv_bench.metrics.jacobian_kernel", name)
+    if fn is None:
+        return None
+    from numba.core.errors import NumbaError
+    try:
+        return fn(*args)
+    except NumbaError:
+        return None
 
 
 def mesh_jacobians(mesh) -> tuple[np.ndarray, np.ndarray]:
