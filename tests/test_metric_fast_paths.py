@@ -128,7 +128,12 @@ def test_overlapping_pairs_the_same_whatever_the_sweep_and_the_classes(monkeypat
     assert all(same_bytes(results[0], r) for r in results[1:])
 
 
-def test_all_distinct_tells_copies_and_signed_zeros():
+@pytest.mark.parametrize("numba", ["0", "1"])  # the sort of the hashes, and the compiled hash table
+def test_all_distinct_tells_copies_and_signed_zeros(monkeypatch, numba):
+    monkeypatch.setenv("ARTUV_BENCH_NUMBA", numba)
+    for UV, F in LAYOUTS:
+        X, Y = UV[F, 0], UV[F, 1]
+        assert overlap._all_distinct(X, Y) == (len(overlap._corner_classes(X, Y)[1]) == len(F))
     UV, F = LAYOUTS[0]
     X, Y = UV[F, 0], UV[F, 1]
     assert not overlap._all_distinct(X, Y)  # the layout has stacked copies
@@ -581,3 +586,37 @@ def test_compiled_jacobians_give_the_numpy_bits(monkeypatch):
     a, b, c, tw, ok, J, valid = got["1"][:7]
     assert 0 < ok.sum() < len(ok) and 0 < valid.sum() < ok.sum()  # every kind of face was there
     assert np.isnan(J[~valid]).all()
+
+
+def test_compiled_island_labels_equal_the_connected_components(monkeypatch):
+    # a union-find over shared half-edge keys against scipy's components: the same labels, numbered by
+    # first face, on charts built here (folds, stacked copies, mirrored) and on random key sharing
+    rng = np.random.default_rng(5)
+    cases = []
+    for _ in range(5):
+        UV, F = charts(rng)
+        cases.append(halfedge_keys(weld(np.c_[UV, np.zeros(len(UV))])[0][F], UV[F])[1])
+    for m, k in ((1, 3), (200, 500), (3000, 2000), (3000, 8000)):
+        cases.append(rng.integers(0, k, 3 * m))
+        _, dense = np.unique(cases[-1], return_inverse=True)
+        cases[-1] = dense.reshape(-1)
+    got = {}
+    for flag in ("0", "1"):
+        monkeypatch.setenv("ARTUV_BENCH_NUMBA", flag)
+        got[flag] = [island_labels(e) for e in cases]
+    assert same_bytes(got["0"], got["1"])
+    assert len({int(g.max()) for g in got["1"]}) > 3  # from one island to many
+
+
+def test_chart_rectangles_from_the_callers_face_areas_are_the_same():
+    # compute_metrics hands chart_rectangles the layout's |signed_areas_2d|: the same bits as its own
+    from artuv_bench.geometry import signed_areas_2d
+    from artuv_bench.geometry.islands import face_island_labels
+
+    for UV, F in LAYOUTS:
+        for uv in (UV, UV.astype(np.float32)):
+            T = uv[F]
+            labels = face_island_labels(weld(np.c_[UV, np.zeros(len(UV))])[0][F], T)
+            T[3, 1] = np.nan  # a face left out
+            areas = np.abs(signed_areas_2d(np.asarray(T).reshape(-1, 2), np.arange(3 * len(F)).reshape(-1, 3)))
+            assert same_bytes(N.chart_rectangles(T, labels), N.chart_rectangles(T, labels, areas=areas))

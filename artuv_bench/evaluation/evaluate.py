@@ -122,11 +122,18 @@ def artist_similarity(artist, method_mesh, seams: np.ndarray) -> tuple[float, fl
 
 
 def _warm_measurer() -> None:
-    """The measuring process's start: the compiled overlap search loaded before the first mesh, so that
-    no mesh's ``metrics_seconds`` holds it (process start is in no figure)."""
+    """The measuring process's start: the compiled kernels (the overlap search, the Jacobians, the island
+    labels, the hull filter) loaded before the first mesh by measuring a small layout, so that no mesh's
+    ``metrics_seconds`` holds numba's import or the loading of its cached code (process start is in no
+    figure)."""
+    from ..geometry.mesh import Mesh
     from ..geometry.overlap import warm_up
+    from ..geometry.shapes import grid
 
     warm_up()
+    P, F = grid(8)  # 128 faces: past the overlap search's small-layout threshold
+    sheet = Mesh(np.c_[P, P[:, 0] * P[:, 1]], F, P, F, name="warm-up")
+    measure(sheet, sheet, None)
 
 
 def measure_seams(path: str, seams: np.ndarray) -> dict[str, float]:

@@ -149,6 +149,14 @@ def island_labels(edgeuv: np.ndarray) -> np.ndarray:
     if m == 0:
         return np.zeros(0, dtype=np.int64)
     k = int(edgeuv.max()) + 1
+    from .jit import kernel
+    compiled = kernel("artuv_bench.geometry.islands_kernel", "island_labels")
+    if compiled is not None and edgeuv.min() >= 0 and len(edgeuv) == 3 * m:
+        from numba.core.errors import NumbaError
+        try:
+            return compiled(np.ascontiguousarray(edgeuv, dtype=np.int64), k)
+        except NumbaError:  # where it cannot compile: the sparse graph below (the same labels)
+            pass
     g = coo_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), m + edgeuv)), shape=(m + k, m + k))
     n, labels = connected_components(g, directed=False)
     labels = labels[:m]

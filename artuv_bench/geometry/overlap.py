@@ -299,6 +299,14 @@ def _all_distinct(X: np.ndarray, Y: np.ndarray) -> bool:
     hash of the corner bits: distinct hashes are distinct corners; any equal hashes answer False (then
     :func:`_corner_classes` decides)."""
     C = np.ascontiguousarray(np.concatenate([X, Y], axis=1)).view(np.uint64)
+    from .jit import kernel
+    compiled = kernel("artuv_bench.geometry.overlap_kernel", "distinct_hashes")
+    if compiled is not None:
+        from numba.core.errors import NumbaError
+        try:
+            return bool(compiled(C))
+        except NumbaError:  # where it cannot compile: the sort below (the same answer)
+            pass
     h = C[:, 0].copy()
     for k in range(1, C.shape[1]):
         h ^= h >> np.uint64(29)

@@ -139,7 +139,9 @@ def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign,
     # the boxes again, entry by entry (the sweep reads them in this order)
     ex0, ex1, ey0, ey1 = x0[entry], x1[entry], y0[entry], y1[entry]
     eb0 = band0[entry]
-    RA, RB = np.empty(19), np.empty(19)
+    R = np.empty((n, 19))  # every triangle's separating-axis row, once (a triangle meets many others)
+    for t in range(n):
+        _sat_row(Xf, Yf, t, R[t])
     out = np.empty(1024, dtype=np.int64)
     m = 0
     for k in range(n_bands):
@@ -157,9 +159,7 @@ def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign,
                 if _topology_disjoint(a, b, c0, c1, c2, sign, Xf, Yf, topo_eps,
                                       _EDGE_U, _EDGE_V, _EDGE_W, _APEX, _WEDGE_1, _WEDGE_2):
                     continue
-                _sat_row(Xf, Yf, a, RA)
-                _sat_row(Xf, Yf, b, RB)
-                if _separated(RA, RB, sat_tol):
+                if _separated(R[a], R[b], sat_tol):
                     continue
                 if m == len(out):
                     grown = np.empty(2 * len(out), dtype=np.int64)
@@ -171,3 +171,37 @@ def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign,
 
 
 tested_pairs = _jit(tested_pairs)
+
+
+_MIX_1, _MIX_2 = np.uint64(29), np.uint64(31)
+_MUL = np.uint64(0xBF58476D1CE4E5B9)
+
+
+def distinct_hashes(C):
+    """``overlap._all_distinct`` of the corner bits ``C (m, 6) uint64``: the same hash of each row, and
+    whether no two are equal, found with a hash table instead of a sort (the same answer)."""
+    m, w = C.shape
+    size = 16
+    while size < 2 * m:
+        size *= 2
+    mask = np.uint64(size - 1)
+    table = np.empty(size, dtype=np.uint64)
+    used = np.zeros(size, dtype=np.bool_)
+    for r in range(m):
+        h = C[r, 0]
+        for k in range(1, w):
+            h ^= h >> _MIX_1
+            h *= _MUL
+            h += C[r, k]
+        h ^= h >> _MIX_2
+        s = np.int64(h & mask)
+        while used[s]:
+            if table[s] == h:
+                return False
+            s = (s + 1) & (size - 1)
+        used[s] = True
+        table[s] = h
+    return True
+
+
+distinct_hashes = _jit(distinct_hashes)

@@ -263,7 +263,7 @@ def compute_metrics(mesh, *, islands: np.ndarray | None = None, texels: float = 
     put("seam_length", lambda: S.seam_length(surface.X, *L.keys, area_total=float(area.sum())))
     if want & {"boundary_axis_alignment", "boundary_axis_alignment_uv", "rectangularity"}:
         uvid = L.uvid if L.finite.all() else None
-        rects = N.chart_rectangles(L.U, L.islands, uvid=uvid)
+        rects = N.chart_rectangles(L.U, L.islands, uvid=uvid, areas=L.uv_areas)
         if want & {"boundary_axis_alignment", "boundary_axis_alignment_uv"}:
             edges = N.boundary_edges(surface.pos_id, L.U, L.islands, keys=L.keys)
             put("boundary_axis_alignment", lambda: N.boundary_axis_alignment(

@@ -26,8 +26,8 @@ def _finite(corner_uv: np.ndarray) -> np.ndarray:
     return rows_all(np.isfinite(corner_uv))
 
 
-def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
-                     uvid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray, uvid: np.ndarray | None = None,
+                     areas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per chart ``c`` (labels ``0..C-1``): ``(angle (C,), rect_area (C,), uv_area (C,))``.
 
     ``corner_uv : (m, 3, 2)``, ``labels : (m,) int``.  ``angle`` (radians) is the
@@ -35,7 +35,9 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
     (defined modulo pi/2); ``rect_area`` is that rectangle's area (0 for
     collinear or single-point charts); ``uv_area`` the sum of unsigned UV face
     areas.  Faces with non-finite UVs are left out.  ``uvid``: :func:`.seams.corner_uv_ids`
-    of ``corner_uv`` when the caller has it (all corners finite).
+    of ``corner_uv`` when the caller has it (all corners finite); ``areas``: the faces' unsigned UV
+    areas, ``abs(signed_areas_2d(UV, FUV))`` of the same corners, when the caller has them (the same bits
+    as :func:`corner_signed_areas_2d`'s).
     """
     import shapely
 
@@ -46,7 +48,8 @@ def chart_rectangles(corner_uv: np.ndarray, labels: np.ndarray,
     if not ok.any():
         return angle, rect, uv_area
     T, lab = corner_uv[ok], labels[ok]
-    uv_area = np.bincount(lab, np.abs(corner_signed_areas_2d(T)), minlength=C)
+    face_area = np.abs(corner_signed_areas_2d(T)) if areas is None else np.asarray(areas)[ok]
+    uv_area = np.bincount(lab, face_area, minlength=C)
     # each chart's distinct UV points, sorted by chart (shapely wants grouped indices)
     uvid = (corner_uv_ids(T) if uvid is None or not ok.all() else uvid).reshape(-1)
     k = int(uvid.max()) + 1
