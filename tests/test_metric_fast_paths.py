@@ -620,3 +620,24 @@ def test_chart_rectangles_from_the_callers_face_areas_are_the_same():
             T[3, 1] = np.nan  # a face left out
             areas = np.abs(signed_areas_2d(np.asarray(T).reshape(-1, 2), np.arange(3 * len(F)).reshape(-1, 3)))
             assert same_bytes(N.chart_rectangles(T, labels), N.chart_rectangles(T, labels, areas=areas))
+
+
+def test_compiled_signed_areas_give_the_numpy_doubles(monkeypatch):
+    from artuv_bench.geometry import signed_areas_2d
+
+    rng = np.random.default_rng(8)
+    UV = rng.standard_normal((500, 2)) * rng.uniform(1e-3, 1e3, (500, 1))
+    UV[:5] *= 1e300                       # overflowing products
+    UV[5, 0], UV[6, 1] = np.nan, -np.inf
+    UV[7:9] = -0.0
+    F = rng.integers(0, len(UV), (3000, 3))
+    F[:10, 1] = F[:10, 0]                  # a repeated corner
+    cases = [(UV, F), (UV, F.astype(np.int32)), (UV[:, ::-1], F)]  # int32 faces, strided UVs
+    got = {}
+    for flag in ("0", "1"):
+        monkeypatch.setenv("ARTUV_BENCH_NUMBA", flag)
+        with np.errstate(all="ignore"):
+            got[flag] = [signed_areas_2d(uv, f) for uv, f in cases]
+    assert same_bytes(got["0"], got["1"])
+    with pytest.raises(IndexError):       # out of range: numpy's path, numpy's error
+        signed_areas_2d(UV, np.r_[F, [[0, 1, len(UV)]]])

@@ -110,6 +110,17 @@ def corner_areas_3d(X: np.ndarray) -> np.ndarray:
 
 def signed_areas_2d(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``UV : (n, 2)``, ``F : (m, 3)`` -> ``(m,)`` signed areas (> 0: counter-clockwise)."""
+    if (isinstance(UV, np.ndarray) and UV.dtype == np.float64 and UV.ndim == 2 and UV.shape[1] == 2
+            and isinstance(F, np.ndarray) and F.dtype.kind in "iu" and F.ndim == 2 and F.shape[1] == 3
+            and len(F) > 64 and F.min() >= 0 and F.max() < len(UV)):
+        from .jit import kernel
+        compiled = kernel("artuv_bench.geometry.areas_kernel", "signed_areas_2d")
+        if compiled is not None:
+            from numba.core.errors import NumbaError
+            try:
+                return compiled(UV, F)
+            except NumbaError:  # where it cannot compile: numpy below (the same doubles)
+                pass
     a, b, c = UV[F[:, 0]], UV[F[:, 1]], UV[F[:, 2]]
     e1, e2 = b - a, c - a
     return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])

@@ -3,8 +3,8 @@
 :func:`tested_pairs` returns, as keys ``a * n + b`` (``a < b``), the pairs of live triangles that the
 numpy path keeps before shapely measures them: boxes overlapping with positive area, not told apart
 by a shared UV edge or vertex (``overlap._topology_disjoint``), not separated by the separating-axis
-test (``overlap._sat_separated_at``, on the rows ``overlap._sat_data`` makes, here made per pair from the
-corners).  The two tests are written here pair by pair with the numpy code's operations in its order,
+test (``overlap._sat_separated_at``, on the rows ``overlap._sat_data`` makes, here made once per triangle from
+its corners).  The two tests are written here pair by pair with the numpy code's operations in its order,
 on the same doubles, so every decision is the same; the numpy path sorts its keys before measuring,
 so the order in which pairs are found does not matter.
 
@@ -95,19 +95,20 @@ def _sat_row(Xf, Yf, t, row):
 _sat_row = _jit(_sat_row, inline="always")
 
 
-def _separated(RA, RB, rel_tol):
-    """``overlap._sat_separated_at`` of one pair, from the two triangles' :func:`_sat_row` rows."""
-    t = rel_tol * max(RA[18], RB[18])
+def _separated(R, a, b, rel_tol):
+    """``overlap._sat_separated_at`` of the pair ``a, b``, from their :func:`_sat_row` rows ``R[a], R[b]``
+    (read in place: no row views)."""
+    t = rel_tol * max(R[a, 18], R[b, 18])
     for side in range(2):
-        S, O = (RA, RB) if side == 0 else (RB, RA)
+        s, o = (a, b) if side == 0 else (b, a)
         for e in range(3):
-            nx, ny = S[6 + 2 * e], S[7 + 2 * e]
-            q0 = O[0] * nx + O[1] * ny
-            q1 = O[2] * nx + O[3] * ny
-            q2 = O[4] * nx + O[5] * ny
-            if S[15 + e] <= min(min(q0, q1), q2) + t:
+            nx, ny = R[s, 6 + 2 * e], R[s, 7 + 2 * e]
+            q0 = R[o, 0] * nx + R[o, 1] * ny
+            q1 = R[o, 2] * nx + R[o, 3] * ny
+            q2 = R[o, 4] * nx + R[o, 5] * ny
+            if R[s, 15 + e] <= min(min(q0, q1), q2) + t:
                 return True
-            if max(max(q0, q1), q2) <= S[12 + e] + t:
+            if max(max(q0, q1), q2) <= R[s, 12 + e] + t:
                 return True
     return False
 
@@ -159,7 +160,7 @@ def tested_pairs(x0, y0, x1, y1, order, band0, band1, n_bands, c0, c1, c2, sign,
                 if _topology_disjoint(a, b, c0, c1, c2, sign, Xf, Yf, topo_eps,
                                       _EDGE_U, _EDGE_V, _EDGE_W, _APEX, _WEDGE_1, _WEDGE_2):
                     continue
-                if _separated(R[a], R[b], sat_tol):
+                if _separated(R, a, b, sat_tol):
                     continue
                 if m == len(out):
                     grown = np.empty(2 * len(out), dtype=np.int64)
