@@ -87,7 +87,7 @@ def run(code: Path, curation: Path, setting: str) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("curations", nargs="+", type=Path)
+    ap.add_argument("curations", nargs="+", type=lambda p: Path(p).resolve())
     ap.add_argument("--old", default=OLD, help="the code to compare with (a git revision)")
     ap.add_argument("--settings", default="fixed", help="fixed (10 iterations, tolerance 0), default")
     ap.add_argument("--write", default=None, help="rewrite this file's section (docs/performance.md)")
