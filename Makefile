@@ -32,7 +32,8 @@ test-corpus: $(STAMP)
 # with ratios measured within its run. bench_speedup and bench_filter run the baseline commit (da4f01a)
 # from a git worktree / archive beside this code.
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_speedup.py --write docs/performance.md
+	$(BIN)/python benchmarks/bench_speedup.py --write docs/performance.md --keep-new runs/bench-speedup
+	$(BIN)/python benchmarks/bench_unwrap_stage.py runs/bench-speedup/base runs/bench-speedup/realistic --write docs/performance.md
 	$(BIN)/python benchmarks/bench_filter.py --write docs/performance.md
 	$(BIN)/python benchmarks/bench_parse.py --write docs/performance.md
 	$(BIN)/python benchmarks/bench_curate.py

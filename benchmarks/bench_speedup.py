@@ -2,6 +2,7 @@
 
     python benchmarks/bench_speedup.py [--baseline REV] [--corpus base,realistic] [--limit N]
                                        [--settings today,default] [--write docs/performance.md]
+                                       [--keep-new DIR]
 
 For each corpus the same curation runs twice on one core (``--jobs 1``), the baseline first and
 then this checkout, each in a fresh Python process whose import path holds only that code (the
@@ -111,6 +112,9 @@ def main() -> int:
     ap.add_argument("--limit", type=int, default=0, help="only the first N model files of each corpus (0: all)")
     ap.add_argument("--write", default=str(ROOT / "docs" / "performance.md"))
     ap.add_argument("--keep", action="store_true", help="keep the curated runs (printed)")
+    ap.add_argument("--keep-new", metavar="DIR", default="",
+                    help="move this checkout's 10-iteration curation of each corpus to DIR/<corpus> "
+                         "(the input of bench_unwrap_stage.py)")
     ap.add_argument("--compare-default", action="store_true",
                     help="also curate with the baseline at its default settings and compare those tables")
     args = ap.parse_args()
@@ -137,6 +141,11 @@ def main() -> int:
                 res["old"] = curate(old, source, manifest, tmp / f"{name}-old", "today")
                 res["new"] = curate(ROOT, source, manifest, tmp / f"{name}-new", "today")
                 n_parts, differ = compare_tables(tmp / f"{name}-old", tmp / f"{name}-new")
+                if args.keep_new:
+                    dest = Path(args.keep_new) / name
+                    shutil.rmtree(dest, ignore_errors=True)
+                    dest.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.move(str(tmp / f"{name}-new"), str(dest))
             if "default" in settings:
                 if args.compare_default:
                     res["default-old"] = curate(old, source, manifest, tmp / f"{name}-default-old", "default")
