@@ -183,10 +183,9 @@ def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple
     The chart is a mesh of its own, so its boundary (the island boundary) is the
     only cut Blender sees; no interior edge is a seam.
     """
-    res = minimum_stretch_each([(V, F)], iterations)[0]
-    if isinstance(res, Exception):
-        raise res
-    return res[0], res[1]
+    timing = {}
+    loop_uv = uv_operator(V, F, _timed_minimum_stretch(iterations, timing))
+    return _vertex_uv_checked(len(V), np.asarray(F), loop_uv), timing["s"]
 
 
 def minimum_stretch_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10) -> list:
@@ -195,7 +194,7 @@ def minimum_stretch_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations
     its call raised (a failed call does not stop the others).
 
     The calls are those of :func:`minimum_stretch`, in the same order.  Only the reading back is
-    shared: the per-loop UVs of all charts are gathered to their vertices and checked for a vertex
+    shared (one chart alone, a round of the convergence schedule, reads back by itself): the per-loop UVs of all charts are gathered to their vertices and checked for a vertex
     with two UVs in one pass (:func:`vertex_uvs`), which gives each chart the bits and the
     verdict of its own pass.
     """
