@@ -127,10 +127,8 @@ def _warm_measurer() -> None:
     ``metrics_seconds`` holds numba's import or the loading of its cached code (process start is in no
     figure)."""
     from ..geometry.mesh import Mesh
-    from ..geometry.overlap import warm_up
     from ..geometry.shapes import grid
 
-    warm_up()
     P, F = grid(8)  # 128 faces: past the overlap search's small-layout threshold
     sheet = Mesh(np.c_[P, P[:, 0] * P[:, 1]], F, P, F, name="warm-up")
     measure(sheet, sheet, None)

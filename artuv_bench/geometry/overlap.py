@@ -628,16 +628,6 @@ def _compiled_keys(T: _Triangles) -> np.ndarray | None:
         return None
 
 
-def warm_up() -> None:
-    """Load the compiled candidate search (:mod:`.overlap_kernel`: numba's import and its cached code,
-    about half a second) by one search on a small layout, so that a process's first measurement
-    does not pay for it."""
-    k = np.arange(_SMALL + 4, dtype=np.float64)
-    UV = np.c_[np.r_[k, k + 0.5, k], np.r_[k * 0, k * 0, k * 0 + 1]]
-    n = len(k)
-    overlapping_pairs(UV, np.c_[np.arange(n), np.arange(n) + n, np.arange(n) + 2 * n])
-
-
 def overlapping_pairs_within(UV: np.ndarray, F: np.ndarray, group: np.ndarray,
                              rel_tol: float = OVERLAP_REL_TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`overlapping_pairs` of each group's triangles on their own, for all groups at once (many

@@ -226,9 +226,9 @@ def vertex_uvs(charts: list, loop_uvs: list) -> list:
     chart gets the bits and the verdict of its own pass, which the others get one by one.
     """
     out: list = [None] * len(charts)
+    faces = [np.asarray(F) for _, F in charts]
     together = []
-    for i, ((V, F), lu) in enumerate(zip(charts, loop_uvs)):
-        F = np.asarray(F)
+    for i, ((V, _), F, lu) in enumerate(zip(charts, faces, loop_uvs)):
         if F.size and len(V) and F.min() >= 0 and F.max() < len(V) and len(lu) == F.size:
             together.append(i)
             continue
@@ -238,9 +238,9 @@ def vertex_uvs(charts: list, loop_uvs: list) -> list:
             out[i] = exc
     if together:
         n = np.array([len(charts[i][0]) for i in together], dtype=np.int64)
-        m3 = np.array([np.asarray(charts[i][1]).size for i in together], dtype=np.int64)
+        m3 = np.array([faces[i].size for i in together], dtype=np.int64)
         at = np.r_[0, np.cumsum(n)]
-        gF = np.concatenate([np.asarray(charts[i][1]).reshape(-1) + o for i, o in zip(together, at[:-1])])
+        gF = np.concatenate([faces[i].reshape(-1) + o for i, o in zip(together, at[:-1])])
         L = np.concatenate([loop_uvs[i] for i in together])
         uv = np.zeros((int(at[-1]), 2))
         uv[gF] = L
