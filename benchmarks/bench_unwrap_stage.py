@@ -9,7 +9,8 @@ code (``REV`` checked out in a temporary git worktree, and this checkout) runs `
 on every shard, after one unwarmed shard that is not counted (``import bpy`` and the scene reset).
 Printed: the stage's seconds, the seconds inside ``bpy.ops.uv.unwrap``, their ratio (issue 15's
 aim: the stage within 1.3x of the solver), the seconds inside the per-chart Blender round trip
-(``solvers.blender.uv_operator``: mesh build, mode switches, read-back) and the rest of the stage
+(``solvers.blender.uv_operator`` per chart, or ``loop_uvs_each`` per shard: mesh build, mode
+switches or BMesh loads, read-back) and the rest of the stage
 (Python around the calls), and whether the two codes' rows are the same bit for bit.
 
 Not a test: it takes minutes and its timings depend on the machine; only the ratios within one
@@ -52,14 +53,19 @@ shards = sorted(int(p.stem.split("-")[1]) for p in (out / "filter").glob("part-*
 inputs = [{n: read_part(out / n, s).to_pandas() for n in stage.inputs} for s in shards]
 stage.process(inputs[0], cfg)  # the unwarmed shard: bpy's import and the scene reset, not counted
 inner = [0.0]
-real = blender.uv_operator
-def timed(*a, **k):
-    t = time.perf_counter()
-    try:
-        return real(*a, **k)
-    finally:
-        inner[0] += time.perf_counter() - t
-blender.uv_operator = timed
+def timed(real):
+    def call(*a, **k):
+        t = time.perf_counter()
+        try:
+            return real(*a, **k)
+        finally:
+            inner[0] += time.perf_counter() - t
+    return call
+# the Blender side: one chart per call (uv_operator), or a shard's charts in one edit session
+# (loop_uvs_each, where the code has it); neither calls the other
+for name in ("uv_operator", "loop_uvs_each"):
+    if hasattr(blender, name):
+        setattr(blender, name, timed(getattr(blender, name)))
 digest, stage_s, call_s, rows = hashlib.sha256(), 0.0, 0.0, 0
 for i in inputs:
     t0 = time.perf_counter()
@@ -110,7 +116,8 @@ def main() -> int:
                                  f"{r['rows']}{', identical' if same else ', DIFFERENT'} |")
         body = ("One child process per code and curation, one after the other; the first shard is run once "
                 "before the timing (bpy's import). \"Blender round trip\": inside `solvers.blender.uv_operator` "
-                "but outside `uv.unwrap` (mesh build, mode switches, select-all, read-back). \"Rest of the "
+                "(one chart per call) or `loop_uvs_each` (a shard's charts in one edit session) but outside "
+                "`uv.unwrap` (mesh build, mode switches or BMesh loads, select-all, read-back). \"Rest of the "
                 "stage\": everything else in `Unwrap.process` (the split rows, the checks, the energies, the "
                 "rows). \"identical\": every row field of every island, bit for bit, old against new.\n\n"
                 + "\n".join(lines))

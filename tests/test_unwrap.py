@@ -437,3 +437,103 @@ def test_one_round_of_a_shard_is_each_charts_unwrap_chart():
     # Blender "fails to solve" the point, and leaves the new layer's default UVs, which are a layout:
     # both paths keep it (its energy is NaN, no face of it counts)
     assert kinds == ["ok", "blender_split_vertex", "ok", "ok", "ok"] and np.isnan(each[4].energy)
+
+
+# --- a shard's charts unwrapped with edit mode entered once (blender.loop_uvs_each) --------------
+
+def _mesh_arrays(me):
+    out = {}
+    for coll, prop, k, dt in [("vertices", "co", 3, np.float32), ("loops", "vertex_index", 1, np.int32),
+                              ("loops", "edge_index", 1, np.int32), ("polygons", "loop_start", 1, np.int32),
+                              ("polygons", "loop_total", 1, np.int32), ("edges", "vertices", 2, np.int32),
+                              ("polygons", "select", 1, bool), ("vertices", "select", 1, bool)]:
+        a = np.zeros(k * len(getattr(me, coll)), dtype=dt)
+        getattr(me, coll).foreach_get(prop, a)
+        out[coll, prop] = a.tobytes()
+    return out
+
+
+def test_the_mesh_written_through_its_attributes_is_the_mesh_written_item_by_item():
+    # build_mesh writes positions and corner vertices through the attributes and only loop_start of
+    # the face offsets: every array is the one the item-by-item writes give, selection included
+    import bpy
+
+    from artuv_bench.solvers import blender
+
+    blender._bpy()
+    m = bent_strip()
+    for V, F in [(m.V, m.F), tetrahedron(), sheet(5, 4, lift=0.7)]:
+        got = blender.build_mesh(bpy, V, F, me=blender._scratch(bpy, "artuv_test_mesh"))
+        want = bpy.data.meshes.new("artuv_test_ref")
+        want.vertices.add(len(V))
+        want.vertices.foreach_set("co", np.ascontiguousarray(V, dtype=np.float32).ravel())
+        want.loops.add(F.size)
+        want.loops.foreach_set("vertex_index", np.ascontiguousarray(F, dtype=np.int32).ravel())
+        want.polygons.add(len(F))
+        want.polygons.foreach_set("loop_start", np.arange(0, F.size, 3, dtype=np.int32))
+        want.polygons.foreach_set("loop_total", np.full(len(F), 3, dtype=np.int32))
+        want.update(calc_edges=True)
+        try:
+            assert _mesh_arrays(got) == _mesh_arrays(want)
+        finally:
+            bpy.data.meshes.remove(want)
+    bpy.data.meshes.remove(bpy.data.meshes["artuv_test_mesh"])
+
+
+def test_charts_unwrapped_in_one_edit_session_are_each_charts_own_call(data):
+    # loop_uvs_each keeps the holder in edit mode and loads each chart into its BMesh: the loop UVs
+    # of real islands are those of uv_operator (edit mode entered and left per chart) bit for bit; a
+    # chart Blender cannot build is returned as its exception and the next one is still its own;
+    # the holder is back in object mode and only the two scratch meshes are added
+    import bpy
+
+    from artuv_bench.geometry.islands import split_islands
+    from artuv_bench.io.loaders import load_object
+    from artuv_bench.solvers import blender
+
+    charts = []
+    for name in ["abacus.glb", "3_point_shuriken.glb", "360_twist.glb"]:
+        path = data / "artist" / "base-meshes" / name
+        if not path.is_file():
+            pytest.skip(f"{path} is not in the data root")
+        charts += [(isl.V, isl.F) for prim in load_object(path, "glb") if prim.has_uv
+                   for isl in split_islands(prim, 0.0, 1e-6)]
+    assert len(charts) > 20
+    charts.insert(3, (np.zeros((3, 3)), np.array([[0, 1, 2]])))        # Blender fails to solve a point
+    charts.insert(5, (sheet()[0], np.zeros((0, 3), dtype=np.int64)))   # no faces: unwrap's poll refuses
+
+    def verdict(lu):
+        return (type(lu).__name__, str(lu)) if isinstance(lu, Exception) else _bits(lu)
+
+    want = []
+    for V, F in charts:
+        try:
+            want.append(verdict(blender.uv_operator(V, F, blender._timed_minimum_stretch(10, {}))))
+        except RuntimeError as exc:
+            want.append(verdict(exc))
+    assert want[5] == ("RuntimeError", "Operator bpy.ops.uv.unwrap.poll() failed, context is incorrect")
+    blender.loop_uvs_each(charts[:1], 10)  # (the scratch meshes exist from here on)
+    meshes = len(bpy.data.meshes)
+    loops, times = blender.loop_uvs_each(charts, 10)
+    assert [verdict(lu) for lu in loops] == want
+    assert len(times) == len(charts) and all(0 <= s <= whole for s, whole in times)
+    assert bpy.data.objects["artuv_chart"].mode == "OBJECT" and len(bpy.data.meshes) == meshes
+
+    class Refused(RuntimeError):
+        pass
+
+    real = blender.build_mesh
+
+    def refuse_third(bpy_, V, F, name="chart", me=None):
+        if V is charts[2][0]:
+            raise Refused("no mesh")
+        return real(bpy_, V, F, name, me)
+
+    blender.build_mesh = refuse_third
+    try:
+        loops, _ = blender.loop_uvs_each(charts[:6], 10)
+    finally:
+        blender.build_mesh = real
+    assert isinstance(loops[2], Refused)
+    assert [verdict(lu) for i, lu in enumerate(loops) if i != 2] == [w for i, w in enumerate(want[:6]) if i != 2]
+    assert bpy.data.objects["artuv_chart"].mode == "OBJECT"

@@ -80,19 +80,34 @@ def _raw_call():
 
 
 def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart", me=None):
-    """A mesh of ``V (n,3)``, ``F (m,3)``: a new one named ``name``, or ``me`` emptied and refilled."""
+    """A mesh of ``V (n,3)``, ``F (m,3)``: a new one named ``name``, or ``me`` emptied and refilled.
+
+    Positions and corner vertices are written through their attributes (``position``,
+    ``.corner_vert``), which take the array as it is; ``vertices.foreach_set("co")`` and
+    ``loops.foreach_set("vertex_index")`` write the same values item by item (for a chart of 150
+    triangles: 3 and 3.5 us against 13 and 56 us).  Face offsets need only ``loop_start``: the last
+    offset is the loop count, so every ``loop_total`` is then 3.  The mesh is the same, array for
+    array (``tests/test_unwrap.py``).  Blender marks added elements selected.
+    """
     if me is None:
         me = bpy.data.meshes.new(name)
     else:
         me.clear_geometry()  # every element and attribute (UV layers, seams) goes; the datablock stays
     me.vertices.add(len(V))
-    me.vertices.foreach_set("co", np.ascontiguousarray(V, dtype=np.float32).ravel())
     me.loops.add(F.size)
-    me.loops.foreach_set("vertex_index", np.ascontiguousarray(F, dtype=np.int32).ravel())
     me.polygons.add(len(F))
-    starts, threes = _triangle_loops(len(F))
+    co = np.ascontiguousarray(V, dtype=np.float32).ravel()
+    corners = np.ascontiguousarray(F, dtype=np.int32).ravel()
+    position, corner_vert = me.attributes.get("position"), me.attributes.get(".corner_vert")
+    if position is not None and corner_vert is not None and len(position.data) == len(V) \
+            and len(corner_vert.data) == F.size:
+        position.data.foreach_set("vector", co)
+        corner_vert.data.foreach_set("value", corners)
+    else:  # (an element count Blender did not take, or a Blender without these names)
+        me.vertices.foreach_set("co", co)
+        me.loops.foreach_set("vertex_index", corners)
+    starts, _ = _triangle_loops(len(F))
     me.polygons.foreach_set("loop_start", starts)
-    me.polygons.foreach_set("loop_total", threes)
     me.update(calc_edges=True)
     return me
 
@@ -189,30 +204,90 @@ def minimum_stretch(V: np.ndarray, F: np.ndarray, iterations: int = 10) -> tuple
 
 
 def minimum_stretch_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10) -> list:
-    """:func:`minimum_stretch` of every chart ``(V, F)``, one Blender call each, in order: per chart
-    ``(uv (n, 2), seconds inside bpy.ops.uv.unwrap, seconds of its whole call)``, or the exception
-    its call raised (a failed call does not stop the others).
+    """:func:`minimum_stretch` of every chart ``(V, F)``, in order: per chart ``(uv (n, 2), seconds
+    inside bpy.ops.uv.unwrap, seconds of its whole call)``, or the exception its call raised (a
+    failed call does not stop the others).
 
-    The calls are those of :func:`minimum_stretch`, in the same order.  Only the reading back is
-    shared (one chart alone, a round of the convergence schedule, reads back by itself): the per-loop UVs of all charts are gathered to their vertices and checked for a vertex
-    with two UVs in one pass (:func:`vertex_uvs`), which gives each chart the bits and the
-    verdict of its own pass.
+    The solves are :func:`loop_uvs_each` (one ``uv.unwrap`` per chart, with the chart as the whole
+    edit mesh, as in :func:`minimum_stretch`); the per-loop UVs of all charts are then gathered to
+    their vertices and checked for a vertex with two UVs in one pass (:func:`vertex_uvs`), which
+    gives each chart the bits and the verdict of its own pass.
     """
-    loops, out = [], []
-    for V, F in charts:
-        timing = {}
-        t0 = time.perf_counter()
-        try:
-            loops.append(uv_operator(V, F, _timed_minimum_stretch(iterations, timing)))
-        except Exception as exc:  # noqa: BLE001 (returned, for the caller to record)
-            loops.append(exc)
-        out.append((timing.get("s", 0.0), time.perf_counter() - t0))
+    loops, out = loop_uvs_each(charts, iterations)
     done = [i for i, lu in enumerate(loops) if not isinstance(lu, Exception)]
     uvs = vertex_uvs([charts[i] for i in done], [loops[i] for i in done])
     res = list(loops)
     for i, uv in zip(done, uvs):
         res[i] = uv if isinstance(uv, Exception) else (uv, *out[i])
     return res
+
+
+def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int = 10) -> tuple[list, list]:
+    """One Minimum Stretch ``uv.unwrap`` per chart ``(V, F)``, in order, with edit mode entered once:
+    ``(loop UVs, times)``, per chart its UVs per loop ``(3m, 2) float64`` (what :func:`uv_operator`
+    returns) or the exception raised instead, and ``(seconds inside uv.unwrap, seconds of its whole
+    turn)``.
+
+    :func:`uv_operator` enters edit mode and leaves it for every chart: the mesh is converted to
+    the edit BMesh on the way in and back on the way out.  Here the holder stays in edit mode and
+    each chart is put into its edit BMesh by the same conversion, ``BMesh.from_mesh`` of the chart
+    built (as there) into a scratch mesh, after ``BMesh.clear``; the UVs come back by
+    ``BMesh.to_mesh`` into a second scratch mesh.  The unwrap sees the same BMesh, so every chart's
+    UVs are those of :func:`uv_operator` bit for bit (``tests/test_unwrap.py``; all 31,024 curated
+    islands of the base and realistic corpora at 10 iterations, docs/performance.md).
+    """
+    bpy = _bpy()
+    import bmesh
+
+    ob = _holder(bpy)
+    src, dst = _scratch(bpy, "artuv_chart_in"), _scratch(bpy, "artuv_chart_out")
+    props = dict(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0, fill_holes=False,
+                 correct_aspect=False)
+    clock, from_edit_mesh, update_edit_mesh = time.perf_counter, bmesh.from_edit_mesh, bmesh.update_edit_mesh
+    edit = ob.data
+    loops, times = [], []
+    select = None  # whether each chart's faces must be selected by hand (see the first chart)
+    operator("object.mode_set", mode="EDIT")
+    try:
+        for V, F in charts:
+            t0 = clock()
+            s = 0.0
+            try:
+                me = build_mesh(bpy, V, F, me=src)
+                if len(me.vertices) != len(V) or len(me.polygons) != len(F):
+                    raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
+                me.uv_layers.new(name="UVMap")
+                if select:
+                    me.polygons.foreach_set("select", np.ones(len(F), dtype=bool))
+                bm = from_edit_mesh(edit)
+                bm.clear()
+                bm.from_mesh(me)
+                update_edit_mesh(edit, loop_triangles=True, destructive=True)
+                if select is None:  # the first chart: are added faces selected, as Blender makes them?
+                    select = not all(f.select for f in bm.faces)
+                    if select:
+                        operator("mesh.select_all", action="SELECT")
+                t1 = clock()
+                operator("uv.unwrap", **props)
+                s = clock() - t1
+                bm.to_mesh(dst)
+                uv = dst.attributes["UVMap"].data
+                out = np.zeros(2 * len(uv), dtype=np.float32)
+                uv.foreach_get("vector", out)
+                loops.append(out.reshape(-1, 2).astype(np.float64))
+            except Exception as exc:  # noqa: BLE001 (returned, for the caller to record)
+                loops.append(exc)
+            times.append((s, clock() - t0))
+    finally:
+        if ob.mode != "OBJECT":
+            operator("object.mode_set", mode="OBJECT")
+    return loops, times
+
+
+def _scratch(bpy, name: str):
+    """A mesh datablock of no object, looked up by name (a scene reset elsewhere only makes a new one)."""
+    me = bpy.data.meshes.get(name)
+    return me if me is not None else bpy.data.meshes.new(name)
 
 
 def vertex_uvs(charts: list, loop_uvs: list) -> list:
