@@ -298,10 +298,11 @@ def test_sd_energies_of_many_charts_are_each_charts_sd_energy_bit_for_bit():
 
     rng = np.random.default_rng(8)
     charts, uvs = [], []
-    for k in range(15):
+    for k in range(17):
         n = int(rng.integers(3, 40))
         V = rng.normal(0, 10.0 ** rng.integers(-2, 3), (n, 3))
-        F = rng.integers(0, n, (int(rng.integers(1, 50)), 3))
+        # (two charts past numpy's pairwise-sum block of 128 terms, one past two blocks)
+        F = rng.integers(0, n, ({15: 700, 16: 3000}.get(k) or int(rng.integers(1, 50)), 3))
         uv = rng.normal(0, 1, (n, 2))
         if k == 2:
             uv[F[0, 1]] = uv[F[0, 0]]  # a flat UV face: inf

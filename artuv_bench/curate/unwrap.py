@@ -52,7 +52,9 @@ class Unwrap(Stage):
         c = cfg["unwrap"]
         keep = set(ok_rows(inputs["filter"])["island_id"]) if len(inputs["filter"]) else set()
         split = inputs["split"]
-        records = split.loc[split["island_id"].isin(keep), list(_COLUMNS)].to_dict("records")
+        kept = split.loc[split["island_id"].isin(keep), list(_COLUMNS)]
+        # (the columns as lists: a dict per row from to_dict("records") was a fifth of the Python here)
+        records = [dict(zip(_COLUMNS, values)) for values in zip(*(kept[col].tolist() for col in _COLUMNS))]
         if c.get("batch") and c["backend"] == "blender" and records:
             return self._batched(records, c)
         charts = [island_mesh(r) for r in records]
@@ -104,8 +106,9 @@ def shard_frames(charts: list) -> list:
             X.append(x)
     if not X:
         return [None] * len(charts)
-    cut = np.cumsum([len(x) for x in X])[:-1]
-    parts = zip(*(np.split(f, cut) for f in triangle_frames(np.concatenate(X))))
+    cut = np.r_[0, np.cumsum([len(x) for x in X])].tolist()
+    frames = triangle_frames(np.concatenate(X))
+    parts = (tuple(f[lo:hi] for f in frames) for lo, hi in zip(cut[:-1], cut[1:]))
     return [next(parts) if ok else None for ok in at]
 
 

@@ -73,6 +73,24 @@ def rows_any(mask: np.ndarray) -> np.ndarray:
     return out
 
 
+def faces_inside(faces: list, counts: list) -> np.ndarray:
+    """Per chart: whether its faces ``F_i`` (integer, at least one) all index ``0 <= F_i < counts[i]``.
+
+    For many small charts at once (one concatenation and two ``reduceat``, exact for integers)
+    instead of a ``min`` and a ``max`` per chart."""
+    k = len(faces)
+    out = np.zeros(k, dtype=bool)
+    sizes = np.array([np.size(F) for F in faces], dtype=np.int64)
+    whole = [i for i, F in enumerate(faces) if sizes[i] and isinstance(F, np.ndarray) and F.dtype.kind in "iu"]
+    if not whole:
+        return out
+    flat = np.concatenate([faces[i].reshape(-1) for i in whole]).astype(np.int64, copy=False)
+    starts = np.r_[0, np.cumsum(sizes[whole])[:-1]]
+    n = np.array([counts[i] for i in whole], dtype=np.int64)
+    out[whole] = (np.minimum.reduceat(flat, starts) >= 0) & (np.maximum.reduceat(flat, starts) < n)
+    return out
+
+
 def weld(V: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Weld equal positions.  Returns ``(index (n,) int64, unique (k, 3))``.
 

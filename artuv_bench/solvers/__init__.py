@@ -84,19 +84,25 @@ def sd_energies(charts: list, uvs: list, frames: list) -> list[float]:
         a = 0.5 * fr[3]
         up = a * (s1 ** 2 + s2 ** 2)
         down = a * (s1 ** -2.0 + s2 ** -2.0)
-    out, lo = [], 0
-    for (_V, F) in charts:
-        hi = lo + len(F)
-        v = valid[lo:hi]
-        ai = a[lo:hi][v]
-        if not len(ai) or ai.sum() <= 0:
-            out.append(float("nan"))
-        elif (s2[lo:hi][v] <= 0).any():
-            out.append(float("inf"))
-        else:
-            A, B = float(up[lo:hi][v].sum()), float(down[lo:hi][v].sum())
-            out.append(2.0 * np.sqrt(A * B) / float(ai.sum()))
-        lo = hi
+    # each chart's sums run over its valid faces, in order, as contiguous runs of the valid faces of
+    # all charts: a row of a (3, n) array summed along the row is numpy's pairwise sum of that run,
+    # the bits of ``a[lo:hi][v].sum()`` (a gathered or a 3-d layout would be summed in another order)
+    at = np.r_[0, np.cumsum(valid)][np.r_[0, np.cumsum([len(F) for _V, F in charts])]]
+    sums = np.stack([a[valid], up[valid], down[valid]])
+    flat = np.r_[0, np.cumsum(s2[valid] <= 0)][at]
+    out = []
+    with np.errstate(invalid="ignore", over="ignore"):
+        for lo, hi, bad in zip(at[:-1].tolist(), at[1:].tolist(), (flat[1:] > flat[:-1]).tolist()):
+            if lo == hi:
+                out.append(float("nan"))
+                continue
+            total, A, B = sums[:, lo:hi].sum(axis=1).tolist()
+            if total <= 0:
+                out.append(float("nan"))
+            elif bad:
+                out.append(float("inf"))
+            else:
+                out.append(2.0 * np.sqrt(A * B) / total)
     return out
 
 
@@ -121,12 +127,14 @@ def check_uvs(uvs: list, faces: list, backend: str) -> list:
     min, max, any) are exact, so every chart gets the verdict of its own call, in its order, extent
     included.  The others are given to :func:`check_uv` one by one.
     """
+    from ..geometry import faces_inside
+
     out: list = [None] * len(uvs)
     together = []
+    faces = [np.asarray(F) for F in faces]
+    inside = faces_inside(faces, [len(uv) if isinstance(uv, np.ndarray) and uv.ndim else 0 for uv in uvs])
     for k, (uv, F) in enumerate(zip(uvs, faces)):
-        F = np.asarray(F)
-        if (isinstance(uv, np.ndarray) and uv.dtype == np.float64 and uv.ndim == 2 and len(uv) and F.size
-                and F.min() >= 0 and F.max() < len(uv)):
+        if inside[k] and uv.dtype == np.float64 and uv.ndim == 2:
             together.append(k)
             continue
         try:

@@ -300,11 +300,14 @@ def vertex_uvs(charts: list, loop_uvs: list) -> list:
     them: each value is per loop or per vertex and the largest gap per chart is exact, so each
     chart gets the bits and the verdict of its own pass, which the others get one by one.
     """
+    from ..geometry import faces_inside
+
     out: list = [None] * len(charts)
     faces = [np.asarray(F) for _, F in charts]
+    inside = faces_inside(faces, [len(V) for V, _ in charts])
     together = []
     for i, ((V, _), F, lu) in enumerate(zip(charts, faces, loop_uvs)):
-        if F.size and len(V) and F.min() >= 0 and F.max() < len(V) and len(lu) == F.size:
+        if inside[i] and len(lu) == F.size:
             together.append(i)
             continue
         try:  # one by one: an empty chart, or one whose gathering raises
