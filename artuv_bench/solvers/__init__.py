@@ -147,16 +147,17 @@ def check_uvs(uvs: list, faces: list, backend: str) -> list:
     m = np.array([len(faces[k]) for k in together], dtype=np.int64)
     at = np.r_[0, np.cumsum(n)]
     U = np.concatenate([uvs[k] for k in together])
-    G = np.concatenate([np.asarray(faces[k]) + o for k, o in zip(together, at[:-1])])
+    G = np.concatenate([faces[k] for k in together]) + np.repeat(at[:-1], m)[:, None]
     vs, fs = at[:-1], np.r_[0, np.cumsum(m)[:-1]]
-    finite = np.logical_and.reduceat(np.isfinite(U).all(axis=1), vs)
+    finite = np.logical_and.reduceat(np.isfinite(U).all(axis=1), vs).tolist()
     extent = np.maximum.reduceat(U, vs) - np.minimum.reduceat(U, vs)
+    collapsed = (extent.min(axis=1) <= UV_COLLAPSED_EXTENT).tolist()
     with np.errstate(invalid="ignore", over="ignore"):
-        some = np.logical_or.reduceat(np.abs(signed_areas_2d(U, G)) > 0, fs)
+        some = np.logical_or.reduceat(np.abs(signed_areas_2d(U, G)) > 0, fs).tolist()
     for j, k in enumerate(together):
         if not finite[j]:
             out[k] = UnwrapError(f"{backend}_nan", "the solver returned NaN or Inf UVs")
-        elif extent[j].min() <= UV_COLLAPSED_EXTENT:
+        elif collapsed[j]:
             out[k] = UnwrapError(f"{backend}_failed",
                                  f"UVs collapsed (extent {extent[j].tolist()}): the unwrap did not run")
         elif not some[j]:

@@ -318,13 +318,14 @@ def vertex_uvs(charts: list, loop_uvs: list) -> list:
         n = np.array([len(charts[i][0]) for i in together], dtype=np.int64)
         m3 = np.array([faces[i].size for i in together], dtype=np.int64)
         at = np.r_[0, np.cumsum(n)]
-        gF = np.concatenate([faces[i].reshape(-1) + o for i, o in zip(together, at[:-1])])
+        gF = np.concatenate([faces[i].reshape(-1) + o for i, o in zip(together, at[:-1].tolist())])
         L = np.concatenate([loop_uvs[i] for i in together])
         uv = np.zeros((int(at[-1]), 2))
         uv[gF] = L
-        gap = np.maximum.reduceat(np.abs(uv[gF] - L).max(axis=1), np.r_[0, np.cumsum(m3)[:-1]])
+        gap = np.maximum.reduceat(np.abs(uv[gF] - L).max(axis=1), np.r_[0, np.cumsum(m3)[:-1]]).tolist()
+        bounds = at.tolist()
         for k, i in enumerate(together):
-            out[i] = _split(gap[k]) or uv[at[k]:at[k + 1]]
+            out[i] = _split(gap[k]) or uv[bounds[k]:bounds[k + 1]]
     return out
 
 
