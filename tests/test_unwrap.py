@@ -476,12 +476,15 @@ def test_the_mesh_written_through_its_attributes_is_the_mesh_written_item_by_ite
         want.update(calc_edges=True)
         try:
             assert _mesh_arrays(got) == _mesh_arrays(want)
+            sel = np.zeros(len(F), dtype=bool)
+            got.polygons.foreach_get("select", sel)
+            assert sel.all()  # (loop_uvs_each relies on it, and checks it on each call's first chart)
         finally:
             bpy.data.meshes.remove(want)
     bpy.data.meshes.remove(bpy.data.meshes["artuv_test_mesh"])
 
 
-def test_charts_unwrapped_in_one_edit_session_are_each_charts_own_call(data):
+def test_charts_unwrapped_in_one_edit_session_are_each_charts_own_call(data, monkeypatch):
     # loop_uvs_each keeps the holder in edit mode and loads each chart into its BMesh: the loop UVs
     # of real islands are those of uv_operator (edit mode entered and left per chart) bit for bit; a
     # chart Blender cannot build is returned as its exception and the next one is still its own;
@@ -519,6 +522,10 @@ def test_charts_unwrapped_in_one_edit_session_are_each_charts_own_call(data):
     assert [verdict(lu) for lu in loops] == want
     assert len(times) == len(charts) and all(0 <= s <= whole for s, whole in times)
     assert bpy.data.objects["artuv_chart"].mode == "OBJECT" and len(bpy.data.meshes) == meshes
+    # Blender selects the faces it adds, so no select-all runs; with one per chart, the same bits
+    monkeypatch.setattr(blender, "_SELECT_ALL", True)
+    assert [verdict(lu) for lu in blender.loop_uvs_each(charts[:8], 10)[0]] == want[:8]
+    monkeypatch.setattr(blender, "_SELECT_ALL", None)
 
     class Refused(RuntimeError):
         pass

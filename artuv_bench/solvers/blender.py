@@ -234,7 +234,13 @@ def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int =
     built (as there) into a scratch mesh, after ``BMesh.clear``; the UVs come back by
     ``BMesh.to_mesh`` into a second scratch mesh.  The unwrap sees the same BMesh, so every chart's
     UVs are those of :func:`uv_operator` bit for bit (``tests/test_unwrap.py``; all 31,024 curated
-    islands of the base and realistic corpora at 10 iterations, docs/performance.md).
+    islands of the base and realistic corpora at 10 iterations, docs/performance.md).  Blender
+    selects the elements it adds, so the chart is selected without ``mesh.select_all``; the first
+    chart of each call checks that (see :data:`_SELECT_ALL`).
+
+    Per chart at 10 iterations (3,000 realistic islands): 0.16-0.19 ms outside ``uv.unwrap``,
+    against 0.27-0.31 ms for :func:`uv_operator` (which stays the one-chart path: the convergence
+    rounds, the Blender methods, the packer).
     """
     bpy = _bpy()
     import bmesh
@@ -246,7 +252,7 @@ def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int =
     clock, from_edit_mesh, update_edit_mesh = time.perf_counter, bmesh.from_edit_mesh, bmesh.update_edit_mesh
     edit = ob.data
     loops, times = [], []
-    select = None  # whether each chart's faces must be selected by hand (see the first chart)
+    select = _SELECT_ALL  # whether each chart needs mesh.select_all (None: as the first chart shows)
     operator("object.mode_set", mode="EDIT")
     try:
         for V, F in charts:
@@ -257,16 +263,14 @@ def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int =
                 if len(me.vertices) != len(V) or len(me.polygons) != len(F):
                     raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
                 me.uv_layers.new(name="UVMap")
-                if select:
-                    me.polygons.foreach_set("select", np.ones(len(F), dtype=bool))
                 bm = from_edit_mesh(edit)
                 bm.clear()
                 bm.from_mesh(me)
                 update_edit_mesh(edit, loop_triangles=True, destructive=True)
                 if select is None:  # the first chart: are added faces selected, as Blender makes them?
                     select = not all(f.select for f in bm.faces)
-                    if select:
-                        operator("mesh.select_all", action="SELECT")
+                if select:
+                    operator("mesh.select_all", action="SELECT")
                 t1 = clock()
                 operator("uv.unwrap", **props)
                 s = clock() - t1
@@ -282,6 +286,11 @@ def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int =
         if ob.mode != "OBJECT":
             operator("object.mode_set", mode="OBJECT")
     return loops, times
+
+
+#: whether :func:`loop_uvs_each` selects each chart with ``mesh.select_all``; None: only where the
+#: first chart's added faces are not already selected (Blender 5.0.1 selects elements it adds)
+_SELECT_ALL = None
 
 
 def _scratch(bpy, name: str):
