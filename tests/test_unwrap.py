@@ -545,3 +545,23 @@ def test_charts_unwrapped_in_one_edit_session_are_each_charts_own_call(data, mon
     assert isinstance(loops[2], Refused)
     assert [verdict(lu) for i, lu in enumerate(loops) if i != 2] == [w for i, w in enumerate(want[:6]) if i != 2]
     assert bpy.data.objects["artuv_chart"].mode == "OBJECT"
+
+
+def test_a_shard_whose_edit_session_cannot_start_gives_every_chart_the_reason(monkeypatch):
+    from artuv_bench.solvers import blender
+
+    real = blender.operator
+
+    def no_edit_mode(idname, **props):
+        if idname == "object.mode_set" and props.get("mode") == "EDIT":
+            raise RuntimeError("edit mode refused")
+        return real(idname, **props)
+
+    monkeypatch.setattr(blender, "operator", no_edit_mode)
+    charts = [sheet(), tetrahedron()]
+    loops, times = blender.loop_uvs_each(charts, 10)
+    assert [str(lu) for lu in loops] == ["edit mode refused"] * 2 and times == [(0.0, 0.0)] * 2
+    each = blender.minimum_stretch_each(charts, 10)
+    assert all(isinstance(r, RuntimeError) for r in each)
+    monkeypatch.setattr(blender, "operator", real)
+    assert all(not isinstance(r, Exception) for r in blender.minimum_stretch_each([sheet()], 10))

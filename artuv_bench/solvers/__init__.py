@@ -89,10 +89,10 @@ def sd_energies(charts: list, uvs: list, frames: list) -> list[float]:
     # the bits of ``a[lo:hi][v].sum()`` (a gathered or a 3-d layout would be summed in another order)
     at = np.r_[0, np.cumsum(valid)][np.r_[0, np.cumsum([len(F) for _V, F in charts])]]
     sums = np.stack([a[valid], up[valid], down[valid]])
-    flat = np.r_[0, np.cumsum(s2[valid] <= 0)][at]
+    flat_uv = np.r_[0, np.cumsum(s2[valid] <= 0)][at]  # UV-degenerate valid faces before each chart
     out = []
     with np.errstate(invalid="ignore", over="ignore"):
-        for lo, hi, bad in zip(at[:-1].tolist(), at[1:].tolist(), (flat[1:] > flat[:-1]).tolist()):
+        for lo, hi, bad in zip(at[:-1].tolist(), at[1:].tolist(), (flat_uv[1:] > flat_uv[:-1]).tolist()):
             if lo == hi:
                 out.append(float("nan"))
                 continue

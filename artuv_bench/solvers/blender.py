@@ -253,7 +253,10 @@ def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int =
     edit = ob.data
     loops, times = [], []
     select = _SELECT_ALL  # whether each chart needs mesh.select_all (None: as the first chart shows)
-    operator("object.mode_set", mode="EDIT")
+    try:
+        operator("object.mode_set", mode="EDIT")
+    except Exception as exc:  # noqa: BLE001 (no chart can be unwrapped: each gets the reason)
+        return [exc] * len(charts), [(0.0, 0.0)] * len(charts)
     try:
         for V, F in charts:
             t0 = clock()
