@@ -50,16 +50,10 @@ def _bits(a):
     return a.shape, a.view(np.uint64).tobytes()
 
 
-def test_operators_without_view_layer_updates_give_the_bpy_ops_layouts_bit_for_bit(data, monkeypatch):
-    # solvers.blender.operator skips bpy.ops' depsgraph evaluations (nothing reads evaluated data);
-    # the islands of real objects, Minimum Stretch, the Blender methods and the concave packer: the
-    # same bits as through bpy.ops
-    from artuv_bench.evaluation.packer import PackSettings, pack_blender
-    from artuv_bench.geometry.charts import uv_seams
+def _real_islands(data) -> list:
+    """``(V, F)`` of every UV island of three base meshes (abacus, shuriken, twist)."""
     from artuv_bench.geometry.islands import split_islands
     from artuv_bench.io.loaders import load_object
-    from artuv_bench.methods import blender_methods, get_method
-    from artuv_bench.solvers import blender
 
     charts = []
     for name in ["abacus.glb", "3_point_shuriken.glb", "360_twist.glb"]:
@@ -67,7 +61,20 @@ def test_operators_without_view_layer_updates_give_the_bpy_ops_layouts_bit_for_b
         if not path.is_file():
             pytest.skip(f"{path} is not in the data root")
         charts += [(isl.V, isl.F) for prim in load_object(path, "glb") if prim.has_uv
-                   for isl in split_islands(prim, 0.0, 1e-6) if len(isl.F) >= 3]
+                   for isl in split_islands(prim, 0.0, 1e-6)]
+    return charts
+
+
+def test_operators_without_view_layer_updates_give_the_bpy_ops_layouts_bit_for_bit(data, monkeypatch):
+    # solvers.blender.operator skips bpy.ops' depsgraph evaluations (nothing reads evaluated data);
+    # the islands of real objects, Minimum Stretch, the Blender methods and the concave packer: the
+    # same bits as through bpy.ops
+    from artuv_bench.evaluation.packer import PackSettings, pack_blender
+    from artuv_bench.geometry.charts import uv_seams
+    from artuv_bench.methods import blender_methods, get_method
+    from artuv_bench.solvers import blender
+
+    charts = [(V, F) for V, F in _real_islands(data) if len(F) >= 3]
     fam_mesh = data / "fam" / "spot.obj"
     if not fam_mesh.is_file():
         pytest.skip(f"{fam_mesh} is not in the data root")
@@ -491,17 +498,9 @@ def test_charts_unwrapped_in_one_edit_session_are_each_charts_own_call(data, mon
     # the holder is back in object mode and only the two scratch meshes are added
     import bpy
 
-    from artuv_bench.geometry.islands import split_islands
-    from artuv_bench.io.loaders import load_object
     from artuv_bench.solvers import blender
 
-    charts = []
-    for name in ["abacus.glb", "3_point_shuriken.glb", "360_twist.glb"]:
-        path = data / "artist" / "base-meshes" / name
-        if not path.is_file():
-            pytest.skip(f"{path} is not in the data root")
-        charts += [(isl.V, isl.F) for prim in load_object(path, "glb") if prim.has_uv
-                   for isl in split_islands(prim, 0.0, 1e-6)]
+    charts = _real_islands(data)
     assert len(charts) > 20
     charts.insert(3, (np.zeros((3, 3)), np.array([[0, 1, 2]])))        # Blender fails to solve a point
     charts.insert(5, (sheet()[0], np.zeros((0, 3), dtype=np.int64)))   # no faces: unwrap's poll refuses
