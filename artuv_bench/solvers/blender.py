@@ -106,23 +106,21 @@ def build_mesh(bpy, V: np.ndarray, F: np.ndarray, name: str = "chart", me=None):
     else:  # (an element count Blender did not take, or a Blender without these names)
         me.vertices.foreach_set("co", co)
         me.loops.foreach_set("vertex_index", corners)
-    starts, _ = _triangle_loops(len(F))
-    me.polygons.foreach_set("loop_start", starts)
+    me.polygons.foreach_set("loop_start", _loop_starts(len(F)))
     me.update(calc_edges=True)
     return me
 
 
-_LOOPS = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
+_STARTS = np.zeros(0, dtype=np.int32)
 
 
-def _triangle_loops(m: int) -> tuple[np.ndarray, np.ndarray]:
-    """``loop_start`` ``0, 3, 6, ...`` and ``loop_total`` ``3, 3, ...`` of ``m`` triangles: views of
-    arrays kept for the largest mesh so far, not two new arrays per chart."""
-    global _LOOPS
-    if len(_LOOPS[0]) < m:
-        size = max(m, 2 * len(_LOOPS[0]), 1024)
-        _LOOPS = (np.arange(0, 3 * size, 3, dtype=np.int32), np.full(size, 3, dtype=np.int32))
-    return _LOOPS[0][:m], _LOOPS[1][:m]
+def _loop_starts(m: int) -> np.ndarray:
+    """``loop_start`` ``0, 3, 6, ...`` of ``m`` triangles: a view of an array kept for the largest mesh
+    so far, not a new array per chart."""
+    global _STARTS
+    if len(_STARTS) < m:
+        _STARTS = np.arange(0, 3 * max(m, 2 * len(_STARTS), 1024), 3, dtype=np.int32)
+    return _STARTS[:m]
 
 
 def _holder(bpy):
@@ -157,18 +155,8 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
     """
     bpy = _bpy()
     ob = _holder(bpy)
-    me = build_mesh(bpy, V, F, me=ob.data)
     try:
-        if len(me.vertices) != len(V) or len(me.polygons) != len(F):
-            raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
-        if seams is not None and len(seams):
-            from ..geometry.charts import edge_keys
-            ev = np.zeros(2 * len(me.edges), dtype=np.int32)
-            me.edges.foreach_get("vertices", ev)
-            me.edges.foreach_set("use_seam", np.isin(edge_keys(ev, len(V)), edge_keys(seams, len(V))))
-        me.uv_layers.new(name="UVMap")
-        if loop_uv is not None:
-            me.uv_layers.active.data.foreach_set("uv", np.ascontiguousarray(loop_uv, dtype=np.float32).ravel())
+        me = _chart_mesh(bpy, V, F, ob.data, seams, loop_uv)
         operator("object.mode_set", mode="EDIT")
         operator("mesh.select_all", action="SELECT")
         operate(bpy)
@@ -181,13 +169,39 @@ def uv_operator(V: np.ndarray, F: np.ndarray, operate, *, seams: np.ndarray | No
     return out.reshape(-1, 2).astype(np.float64)
 
 
+def _chart_mesh(bpy, V: np.ndarray, F: np.ndarray, me, seams: np.ndarray | None = None,
+                loop_uv: np.ndarray | None = None):
+    """``me`` refilled with the chart (:func:`build_mesh`), its ``seams`` marked and a ``UVMap`` layer
+    (preloaded with ``loop_uv``); :class:`UnwrapError` ``blender_mesh_invalid`` if Blender changed
+    the counts."""
+    me = build_mesh(bpy, V, F, me=me)
+    if len(me.vertices) != len(V) or len(me.polygons) != len(F):
+        raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
+    if seams is not None and len(seams):
+        from ..geometry.charts import edge_keys
+        ev = np.zeros(2 * len(me.edges), dtype=np.int32)
+        me.edges.foreach_get("vertices", ev)
+        me.edges.foreach_set("use_seam", np.isin(edge_keys(ev, len(V)), edge_keys(seams, len(V))))
+    me.uv_layers.new(name="UVMap")
+    if loop_uv is not None:
+        me.uv_layers.active.data.foreach_set("uv", np.ascontiguousarray(loop_uv, dtype=np.float32).ravel())
+    return me
+
+
+def _minimum_stretch_props(iterations: int) -> dict:
+    """The ``uv.unwrap`` properties of every Minimum Stretch solve (one chart per call or per turn)."""
+    return dict(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0, fill_holes=False,
+                correct_aspect=False)
+
+
 def _timed_minimum_stretch(iterations: int, timing: dict):
     """The ``operate`` of :func:`uv_operator` for Minimum Stretch: one ``bpy.ops.uv.unwrap``, its
     seconds stored in ``timing["s"]``."""
+    props = _minimum_stretch_props(iterations)
+
     def operate(bpy):
         t0 = time.perf_counter()
-        operator("uv.unwrap", method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0,
-                 fill_holes=False, correct_aspect=False)
+        operator("uv.unwrap", **props)
         timing["s"] = time.perf_counter() - t0
     return operate
 
@@ -247,8 +261,7 @@ def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int =
 
     ob = _holder(bpy)
     src, dst = _scratch(bpy, "artuv_chart_in"), _scratch(bpy, "artuv_chart_out")
-    props = dict(method="MINIMUM_STRETCH", iterations=int(iterations), margin=0.0, fill_holes=False,
-                 correct_aspect=False)
+    props = _minimum_stretch_props(iterations)
     clock, from_edit_mesh, update_edit_mesh = time.perf_counter, bmesh.from_edit_mesh, bmesh.update_edit_mesh
     edit = ob.data
     loops, times = [], []
@@ -262,10 +275,7 @@ def loop_uvs_each(charts: list[tuple[np.ndarray, np.ndarray]], iterations: int =
             t0 = clock()
             s = 0.0
             try:
-                me = build_mesh(bpy, V, F, me=src)
-                if len(me.vertices) != len(V) or len(me.polygons) != len(F):
-                    raise UnwrapError("blender_mesh_invalid", "Blender changed the vertex or face count")
-                me.uv_layers.new(name="UVMap")
+                me = _chart_mesh(bpy, V, F, src)
                 bm = from_edit_mesh(edit)
                 bm.clear()
                 bm.from_mesh(me)
